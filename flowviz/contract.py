@@ -45,6 +45,8 @@ class Variable:
     long_name: str
     units: str
     dtype: str = "f8"
+    #: False for the extras a run file may hold (docs/dataset.md "add more if useful")
+    required: bool = True
 
 
 _V = Variable
@@ -68,6 +70,10 @@ TIME_SERIES = (
     _V("active_power", ("time",), "active power P_a = mu_a int f_m dDelta/dt ds", "B L-1 tau0-1"),
     _V("dissipation", ("time",), "viscous dissipation P_d (power exerted on the fluid)",
        "B L-1 tau0-1"),
+    _V("active_work", ("time",), "active work int_0^t P_a dt, accumulated step by step",
+       "B L-1", required=False),
+    _V("dissipated_work", ("time",), "dissipated work int_0^t P_d dt, accumulated step by step",
+       "B L-1", required=False),
 )
 
 #: variables without a time dimension, written once when the file is created
@@ -96,10 +102,10 @@ def check_run(ds, *, need=None, source: str = "dataset") -> None:
 
     ``ds`` is an xarray Dataset (or anything with ``variables``/``coords`` and
     ``attrs``). ``need`` restricts the check to the given variable names
-    (default: all of the contract). A variable with the wrong dimensions is
+    (default: every required variable of the contract). A variable with the wrong dimensions is
     reported as well.
     """
-    names = tuple(VARIABLES) if need is None else tuple(need)
+    names = tuple(n for n, v in VARIABLES.items() if v.required) if need is None else tuple(need)
     have = set(getattr(ds, "variables", {}))
     missing = [n for n in names if n not in have]
     wrong = []

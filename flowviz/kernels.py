@@ -77,7 +77,7 @@ def _points_and_extent(name, a, ncols=3):
     if arr.dtype.kind not in "iuf":
         raise ValueError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
-    extent = np.abs(arr).max(initial=0.0)
+    extent = max(arr.max(initial=0.0), -arr.min(initial=0.0))  # max |a| without a temporary
     if not np.isfinite(extent):
         raise ValueError(f"{name} contains NaN or infinite values")
     return arr, extent

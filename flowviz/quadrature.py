@@ -268,8 +268,11 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
         for ip in range(n_sp):
             for i in range(n_ang):
                 s = s_lo + width_s * (ip + 0.5 * (s_nodes[i] + 1.0))
-                v = v0 + (h_e / length) * np.sinh(s)
-                dv = (h_e / length) * np.cosh(s) * 0.5 * width_s * s_weights[i]
+                sinh_s = np.sinh(s)
+                v = v0 + (h_e / length) * sinh_s
+                # cosh = sqrt(1 + sinh^2): one transcendental per node, to round-off
+                dv = ((h_e / length) * np.sqrt(1.0 + sinh_s * sinh_s)
+                      * 0.5 * width_s * s_weights[i])
                 w0 = q0 + v * e0
                 w1 = q1 + v * e1
                 w2 = q2 + v * e2
@@ -290,8 +293,10 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
                     for j in range(n_rad):
                         if fill:
                             t = width_t * (jp + 0.5 * (t_nodes[j] + 1.0))
-                            u = ratio * np.sinh(t)
-                            du_u = ratio * ratio * np.sinh(t) * np.cosh(t) * 0.5 * width_t
+                            sinh_t = np.sinh(t)
+                            u = ratio * sinh_t
+                            du_u = (ratio * u * np.sqrt(1.0 + sinh_t * sinh_t)
+                                    * 0.5 * width_t)
                             pts[k, 0] = p0 + u * w0
                             pts[k, 1] = p1 + u * w1
                             pts[k, 2] = p2 + u * w2
@@ -392,41 +397,77 @@ def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_R
 _TARGET_CHUNK = 64
 
 
-@njit(cache=True, error_model="numpy")
-def _near_pair_kernel(x, centroids, edges, center, reach, factor):
-    """(target, element) pairs with D = |x - centroid| < factor h, sorted by target, and D / h.
+@njit(cache=True, error_model="numpy", inline="always")
+def _is_near(x, i, centroids, edges, e, factor):
+    """D / h of target i and element e if it is below ``factor``, else -1."""
+    r0 = x[i, 0] - centroids[e, 0]
+    r1 = x[i, 1] - centroids[e, 1]
+    r2 = x[i, 2] - centroids[e, 2]
+    d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2) / edges[e]
+    return d if d < factor else -1.0
 
-    Brute force over the centroids, skipping targets at least ``reach`` from
-    ``center`` (no centroid can then be near). Two passes: count, then fill.
-    """
-    m, nh = x.shape[0], centroids.shape[0]
-    reach2 = reach * reach
-    total = 0
-    for fill in range(2):
-        if fill:
-            pair_target = np.empty(total, np.int64)
-            pair_element = np.empty(total, np.int64)
-            ratio = np.empty(total)
-        k = 0
-        for i in range(m):
+
+def _near_pair_loop(target_range):
+    """_near_pair_kernel compiled with ``target_range`` = range (serial) or prange."""
+
+    def near_pair_kernel(x, centroids, edges, center, reach, factor):
+        """(target, element) pairs with D = |x - centroid| < factor h, sorted by target, and D / h.
+
+        Brute force over the centroids, skipping targets at least ``reach`` from
+        ``center`` (no centroid can then be near); the exact test D / h < factor runs
+        only where the squared distance passes the test with (factor h)^2 enlarged by
+        1e-12 relative. Two passes over the targets: count, then fill.
+        """
+        m, nh = x.shape[0], centroids.shape[0]
+        reach2 = reach * reach
+        loose = (factor * edges) ** 2 * (1.0 + 1e-12)
+        count = np.zeros(m + 1, np.int64)
+        for i in target_range(m):
             c0 = x[i, 0] - center[0]
             c1 = x[i, 1] - center[1]
             c2 = x[i, 2] - center[2]
             if c0 * c0 + c1 * c1 + c2 * c2 >= reach2:
                 continue
+            n = 0
             for e in range(nh):
                 r0 = x[i, 0] - centroids[e, 0]
                 r1 = x[i, 1] - centroids[e, 1]
                 r2 = x[i, 2] - centroids[e, 2]
-                d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2) / edges[e]
-                if d < factor:
-                    if fill:
+                if r0 * r0 + r1 * r1 + r2 * r2 < loose[e] and _is_near(x, i, centroids, edges, e,
+                                                                       factor) >= 0.0:
+                    n += 1
+            count[i + 1] = n
+        start = np.cumsum(count)
+        total = start[m]
+        pair_target = np.empty(total, np.int64)
+        pair_element = np.empty(total, np.int64)
+        ratio = np.empty(total)
+        for i in target_range(m):
+            k = start[i]
+            if k == start[i + 1]:
+                continue
+            for e in range(nh):
+                r0 = x[i, 0] - centroids[e, 0]
+                r1 = x[i, 1] - centroids[e, 1]
+                r2 = x[i, 2] - centroids[e, 2]
+                if r0 * r0 + r1 * r1 + r2 * r2 < loose[e]:
+                    d = _is_near(x, i, centroids, edges, e, factor)
+                    if d >= 0.0:
                         pair_target[k] = i
                         pair_element[k] = e
                         ratio[k] = d
-                    k += 1
-        total = k
-    return pair_target, pair_element, ratio
+                        k += 1
+        return pair_target, pair_element, ratio
+
+    return njit(cache=True, error_model="numpy", parallel=target_range is prange)(
+        near_pair_kernel)
+
+
+#: _NEAR_PAIRS[parallel]: numba threads pay off from this many targets (flow fields);
+#: the swimmer's per-step searches (~100 targets) stay serial, since a parallel region
+#: inside every step costs wake-ups and, on a loaded machine, waits for descheduled threads
+_NEAR_PAIRS = {False: _near_pair_loop(range), True: _near_pair_loop(prange)}
+PARALLEL_MIN_TARGETS = 4096
 
 
 @njit(cache=True, error_model="numpy")
@@ -583,8 +624,8 @@ class SingleLayer:
 
     def _near_pairs(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(target, element) pairs, sorted by target, with D < NEAR_FACTOR h; and D / h."""
-        return _near_pair_kernel(x, self.centroids, self.edges, self._center, self._reach,
-                                 NEAR_FACTOR)
+        kernel = _NEAR_PAIRS[x.shape[0] >= PARALLEL_MIN_TARGETS]
+        return kernel(x, self.centroids, self.edges, self._center, self._reach, NEAR_FACTOR)
 
     def _near_blocks(self, x, pair_target, pair_element, ratio) -> np.ndarray:
         """(P, 3, 3) blocks int_e G(x - y) dS of near pairs: polar-sinh or MID_RULE."""

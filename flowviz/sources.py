@@ -21,9 +21,9 @@ Quadrature (docs/model.md §11.2):
   ("level 0"), and a panel closer to the target than 2 panel lengths is cut
   into 2^l sub-panels, 2^l >= 2 h / d (h the panel length, d the target's
   distance to the panel's chord), l <= MAX_LEVEL, so that every sub-panel is at
-  most half as long as its distance to the target (all targets of a panel take
-  its deepest level; each (target, panel) pair sums over that panel's refined
-  rule minus its level-0 rule, all pairs in one segmented kernel call,
+  most half as long as its distance to the target (each (target, panel) pair
+  sums over that panel's rule at the pair's level minus its level-0 rule, one
+  segment per (panel, level) in use, all pairs in one segmented kernel call,
   flowviz.kernels.stokeslet_sum_segments);
 - targets near the head (within NEAR_FACTOR longest edges of its bounding
   sphere) get the whole head term from flowviz.quadrature.SingleLayer.evaluate,
@@ -34,7 +34,9 @@ Quadrature (docs/model.md §11.2):
   velocities u -> R u and gradients G -> R G R^T (c = head_center,
   R = R(head_angle));
 - targets strictly inside the head mesh (winding number 1, farther than
-  INSIDE_TOL head radii from its surface) are NaN.
+  INSIDE_TOL head radii from its surface) are NaN; targets nearer the head
+  centre than its distance to the mesh (less that tolerance) are inside
+  without the winding-number sum when the centre is.
 """
 
 from __future__ import annotations
@@ -252,6 +254,17 @@ def _inside_mesh(targets, corners, tol, out):
         out[i] = inside
 
 
+@njit(cache=True, error_model="numpy")
+def _mesh_distance(p, corners):
+    """Distance from the point p (3,) to the triangle mesh of corners (Nh, 3, 3)."""
+    x = (p[0], p[1], p[2])
+    d = np.inf
+    for e in range(corners.shape[0]):
+        d = min(d, _triangle_distance(x, _row(corners[e], 0), _row(corners[e], 1),
+                                      _row(corners[e], 2)))
+    return d
+
+
 def inside_mesh(targets, vertices, triangles, tol: float) -> np.ndarray:
     """Boolean mask of ``targets`` (M, 3) strictly inside a closed triangle mesh.
 
@@ -276,59 +289,122 @@ def _segment_distance(p, a, b):
     return math.sqrt(_dot(r, r))
 
 
-#: segments of the centreline per ball of _polyline_near
+#: segments of the centreline per ball of _classify
 _BLOCK = 8
+
+#: bits of the target classes of _classify
+_NEAR_FLAGELLUM, _NEAR_HEAD, _HEAD_BALL, _HEAD_CORE = 1, 2, 4, 8
+
+
+def _ball(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and radius of a ball holding ``points`` (the centre of their bounding box),
+    the radius rounded up by 1e-12 relative."""
+    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    return centre, float(np.linalg.norm(points - centre, axis=1).max()) * (1.0 + 1e-12) + 1e-300
 
 
 def _polyline_balls(nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Centres and radii of balls holding the polyline's segments _BLOCK at a time
     (block b: segments b _BLOCK .. (b + 1) _BLOCK - 1), radii rounded up by 1e-12."""
     n_blocks = -(-(nodes.shape[0] - 1) // _BLOCK)
-    centres = np.empty((n_blocks, 3))
-    radii = np.empty(n_blocks)
-    for b in range(n_blocks):
-        block = nodes[b * _BLOCK : (b + 1) * _BLOCK + 1]
-        centres[b] = 0.5 * (block.min(axis=0) + block.max(axis=0))
-        radii[b] = np.linalg.norm(block - centres[b], axis=1).max() * (1.0 + 1e-12) + 1e-300
-    return centres, radii
+    balls = [_ball(nodes[b * _BLOCK : (b + 1) * _BLOCK + 1]) for b in range(n_blocks)]
+    return np.array([c for c, _ in balls]), np.array([r for _, r in balls])
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _polyline_near(targets, nodes, centres, radii, near, out):
-    """out[i] = (distance from targets[i] to the polyline through nodes) < near.
+def _classify(targets, nodes, centres, radii, whole_centre, whole_radius, near,
+              head_centre, head_core, head_radius, head_near, out):
+    """out[i] = the class bits of targets[i] (x): _NEAR_FLAGELLUM if the distance from x
+    to the polyline through nodes is < near, _NEAR_HEAD if |x - head_centre| <
+    head_near, _HEAD_BALL if |x - head_centre| < head_radius, _HEAD_CORE if
+    |x - head_centre| < head_core; 0 for a far target.
 
-    A block of segments (_polyline_balls) whose ball is at least ``near`` from the
-    target holds no segment closer than that and is skipped.
+    A target at least ``near`` from the ball (whole_centre, whole_radius) of the
+    polyline is not near it; otherwise a block of segments (_polyline_balls) whose
+    ball is at least ``near`` from the target holds no segment closer than that
+    and is skipped (squared distances against (radius + near)^2, enlarged by 1e-12
+    relative so that no block with a segment nearer than ``near`` is skipped).
+    Negative head_core, head_radius and head_near mean no head.
     """
     n_segments = nodes.shape[0] - 1
+    reach2 = (radii + near) ** 2 * (1.0 + 1e-12)
+    whole2 = (whole_radius + near) ** 2 * (1.0 + 1e-12)
     for i in prange(targets.shape[0]):
         p = _row(targets, i)
-        hit = False
-        for b in range(centres.shape[0]):
-            c = _sub(p, _row(centres, b))
-            if math.sqrt(_dot(c, c)) - radii[b] >= near:
-                continue
-            for k in range(b * _BLOCK, min(n_segments, (b + 1) * _BLOCK)):
-                if _segment_distance(p, _row(nodes, k), _row(nodes, k + 1)) < near:
-                    hit = True
+        code = 0
+        r = _sub(p, (head_centre[0], head_centre[1], head_centre[2]))
+        head_distance = math.sqrt(_dot(r, r))
+        if head_distance < head_near:
+            code |= _NEAR_HEAD
+        if head_distance < head_radius:
+            code |= _HEAD_BALL
+        if head_distance < head_core:
+            code |= _HEAD_CORE
+        w = _sub(p, (whole_centre[0], whole_centre[1], whole_centre[2]))
+        if _dot(w, w) < whole2:
+            hit = False
+            for b in range(centres.shape[0]):
+                c = _sub(p, _row(centres, b))
+                if _dot(c, c) >= reach2[b]:
+                    continue
+                for k in range(b * _BLOCK, min(n_segments, (b + 1) * _BLOCK)):
+                    if _segment_distance(p, _row(nodes, k), _row(nodes, k + 1)) < near:
+                        hit = True
+                        break
+                if hit:
+                    code |= _NEAR_FLAGELLUM
                     break
-            if hit:
-                break
-        out[i] = hit
+        out[i] = code
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _level(p, nodes, h, k, cap):
+    """Refinement level l of panel k (length h[k]) for the target p: with d the distance
+    from p to the panel's chord and ratio = 2 h / d, l = 0 if ratio <= 1, else
+    ceil(log2(min(ratio, cap))), cap = 2^MAX_LEVEL (module docstring)."""
+    d = _segment_distance(p, _row(nodes, k), _row(nodes, k + 1))
+    ratio = 2.0 * h[k] / max(d, 1e-300)
+    return math.ceil(math.log2(min(ratio, cap))) if ratio > 1.0 else 0
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _panel_levels(targets, nodes, h, max_level, out):
-    """out[i, k] = refinement level l of panel k (length h[k]) for targets[i]: with d the
-    distance from the target to the panel's chord and ratio = 2 h / d, l = 0 if
-    ratio <= 1, else ceil(log2(min(ratio, 2^max_level))) (module docstring)."""
+def _refined_pairs(targets, nodes, h, centres, radii, max_level):
+    """The (target, panel) pairs of refinement level l > 0 (_level), sorted by target:
+    (rows, panels, levels). A block of segments (_polyline_balls) whose ball is at
+    least 2 max(h) from the target holds no such panel and is skipped. Two passes
+    over the targets (numba threads): count, then fill."""
     cap = 2.0**max_level
-    for i in prange(targets.shape[0]):
-        p = _row(targets, i)
-        for k in range(nodes.shape[0] - 1):
-            d = _segment_distance(p, _row(nodes, k), _row(nodes, k + 1))
-            ratio = 2.0 * h[k] / max(d, 1e-300)
-            out[i, k] = math.ceil(math.log2(min(ratio, cap))) if ratio > 1.0 else 0
+    reach = 2.0 * h.max()
+    n_segments = nodes.shape[0] - 1
+    m = targets.shape[0]
+    count = np.zeros(m + 1, np.int64)
+    rows = np.empty(0, np.int64)
+    panels = np.empty(0, np.int64)
+    levels = np.empty(0, np.int64)
+    for fill in range(2):
+        start = np.cumsum(count)
+        if fill:
+            rows = np.empty(start[m], np.int64)
+            panels = np.empty(start[m], np.int64)
+            levels = np.empty(start[m], np.int64)
+        for i in prange(m):
+            p = _row(targets, i)
+            n = start[i]
+            for b in range(centres.shape[0]):
+                c = _sub(p, _row(centres, b))
+                if math.sqrt(_dot(c, c)) - radii[b] >= reach:
+                    continue
+                for k in range(b * _BLOCK, min(n_segments, (b + 1) * _BLOCK)):
+                    level = _level(p, nodes, h, k, cap)
+                    if level > 0:
+                        if fill:
+                            rows[n] = i
+                            panels[n] = k
+                            levels[n] = level
+                        n += 1
+            if not fill:
+                count[i + 1] = n
+    return rows, panels, levels
 
 
 def _panel_rule(lo, hi, level: int) -> tuple[np.ndarray, np.ndarray]:
@@ -381,13 +457,14 @@ class InstantFlow:
         self._far_flag = (x, f * inst.s_weight[:, None])
         self._nodes = np.ascontiguousarray(x)
         self._h = np.diff(s)
-        self._spline_x = CubicSpline(s, x, axis=0)
-        self._spline_f = CubicSpline(s, f, axis=0)
+        # x_f and f_f interpolated together: columns (x, y, z, f_x, f_y, f_z)
+        self._spline = CubicSpline(s, np.concatenate([x, f], axis=1), axis=0)
         # level 0: GAUSS_POINTS per panel, panel k owning rows k q .. k q + q - 1
         s0, w0 = _panel_rule(s[:-1], s[1:], 0)
-        self._base = (self._spline_x(s0), self._spline_f(s0) * w0[:, None])
+        xf0 = self._spline(s0)
+        self._base = (np.ascontiguousarray(xf0[:, :3]), xf0[:, 3:] * w0[:, None])
         self._near_flag = FLAGELLUM_NEAR * float(self._h.max())
-        self._balls = _polyline_balls(self._nodes)
+        self._balls = (*_polyline_balls(self._nodes), *_ball(self._nodes))
         # head: the body-frame single layer, its rotation and its regular rule in the lab
         self.has_head = inst.head_triangles.shape[0] > 0
         if self.has_head:
@@ -401,63 +478,72 @@ class InstantFlow:
             self._radius = float(np.max(np.linalg.norm(inst.head_vertices - inst.head_center,
                                                        axis=1)))
             self._near_head = self._radius + NEAR_FACTOR * float(layer.edges.max())
+            # no surface point is nearer the centre than its distance to the mesh: if the
+            # centre is inside, so is every target nearer it than that distance - tol
+            tol = INSIDE_TOL * self._radius
+            corners = np.ascontiguousarray(inst.head_vertices[inst.head_triangles])
+            centre_inside = inside_mesh(inst.head_center[None], inst.head_vertices,
+                                        inst.head_triangles, tol)[0]
+            self._core = (_mesh_distance(inst.head_center, corners) - tol if centre_inside
+                          else -1.0)
+        else:
+            self._core = self._radius = self._near_head = -1.0
 
     # -- flagellum ---------------------------------------------------------------
-    def _panel_corrections(self, panels, levels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Sources of the refinement of ``panels``, sorted by level (one segment each, in
-        that order): the points and point forces f_f(s) w of panel k's rule at its
-        level, then its level-0 points with forces -f_f w. Returns (points, forces,
-        offsets), segment j being rows offsets[j]:offsets[j + 1]."""
-        s = self.inst.s
-        rules = [_panel_rule(s[panels[levels == lv]], s[panels[levels == lv] + 1], int(lv))
-                 for lv in np.unique(levels)]
-        s_fine = np.concatenate([r[0] for r in rules])
-        w_fine = np.concatenate([r[1] for r in rules])
-        pool_x = np.concatenate([self._spline_x(s_fine), self._base[0]])
-        pool_f = np.concatenate([self._spline_f(s_fine) * w_fine[:, None], -self._base[1]])
-        n_fine = GAUSS_POINTS << levels.astype(np.int64)
-        n_segment = n_fine + GAUSS_POINTS
-        offsets = np.r_[0, np.cumsum(n_segment)]
-        seg = np.repeat(np.arange(panels.size), n_segment)
-        pos = np.arange(offsets[-1]) - offsets[seg]
-        fine_start = np.r_[0, np.cumsum(n_fine)[:-1]]
-        index = np.where(pos < n_fine[seg], fine_start[seg] + pos,
-                         s_fine.size + GAUSS_POINTS * panels[seg] + pos - n_fine[seg])
-        return pool_x[index], pool_f[index], offsets
-
-    def _flagellum_near_mask(self, x: np.ndarray) -> np.ndarray:
-        near = np.empty(x.shape[0], dtype=bool)
-        _polyline_near(x, self._nodes, *self._balls, self._near_flag, near)
-        return near
-
     def _flagellum_near(self, x: np.ndarray, kernel, segments_kernel) -> np.ndarray:
         """Refined line rule at targets x near the centreline (module docstring)."""
         out = kernel(x, *self._base)
-        level = np.empty((x.shape[0], self._h.size), dtype=np.int64)
-        _panel_levels(np.ascontiguousarray(x), self._nodes, self._h, MAX_LEVEL, level)
-        panel_level = level.max(axis=0)
-        refined = np.flatnonzero(panel_level > 0)
-        if refined.size == 0:
-            return out
-        panels = refined[np.argsort(panel_level[refined], kind="stable")]
-        points, forces, offsets = self._panel_corrections(panels, panel_level[panels])
-        segment_of = np.empty(self._h.size, dtype=np.int64)
-        segment_of[panels] = np.arange(panels.size)
-        rows, ks = np.nonzero(level > 0)
-        np.add.at(out, rows, segments_kernel(x[rows], points, forces, offsets, segment_of[ks]))
+        rows, panels, levels = _refined_pairs(x, self._nodes, self._h, *self._balls[:2],
+                                              MAX_LEVEL)
+        if rows.size:
+            first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+            out[rows[first]] += np.add.reduceat(
+                self._panel_corrections(x, rows, panels, levels, segments_kernel), first)
         return out
 
+    def _panel_corrections(self, x, rows, panels, levels, segments_kernel) -> np.ndarray:
+        """The refinement of the pairs (targets x[rows], ``panels``) at ``levels``: per
+        pair, the sum over panel k's rule at its level (points and point forces f_f(s) w)
+        minus the sum over its level-0 rule (module docstring). One segmented kernel
+        call in which every pair comes twice: over the segment of its (panel, level)
+        (one per pair in use, sorted by level), and over the level-0 segment of its
+        panel (forces -f_f w). Returns the (P, ...) sums."""
+        n_panels = self._h.size
+        combos, segment = np.unique(levels * n_panels + panels, return_inverse=True)
+        combo_level, combo_panel = combos // n_panels, combos % n_panels
+        s = self.inst.s
+        rules = [_panel_rule(s[combo_panel[combo_level == lv]],
+                             s[combo_panel[combo_level == lv] + 1], int(lv))
+                 for lv in np.unique(combo_level)]
+        s_fine = np.concatenate([r[0] for r in rules])
+        xf = self._spline(s_fine)
+        points = np.concatenate([xf[:, :3], self._base[0]])
+        forces = np.concatenate([xf[:, 3:] * np.concatenate([r[1] for r in rules])[:, None],
+                                 -self._base[1]])
+        offsets = np.r_[0, np.cumsum(GAUSS_POINTS << combo_level),
+                        s_fine.size + GAUSS_POINTS * np.arange(1, n_panels + 1)]
+        both = segments_kernel(x[np.r_[rows, rows]], points, forces, offsets,
+                               np.r_[segment, combos.size + panels])
+        return both[: rows.size] + both[rows.size :]
+
     # -- head --------------------------------------------------------------------
-    def _inside_mask(self, x: np.ndarray, head_distance: np.ndarray) -> np.ndarray:
-        """Targets strictly inside the head; head_distance = |x - head_center|."""
-        inside = np.zeros(x.shape[0], dtype=bool)
+    def _classes(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Masks of the targets near the flagellum and near the head (module docstring),
+        and of those strictly inside the head (excluded from both): inside_mesh for the
+        targets in the head's bounding sphere but not in its core (__init__)."""
+        codes = np.empty(x.shape[0], dtype=np.int8)
+        _classify(x, self._nodes, *self._balls, self._near_flag, self.inst.head_center,
+                  self._core, self._radius, self._near_head, codes)
+        inside = (codes & _HEAD_CORE) != 0
         if self.has_head:
-            cand = np.nonzero(head_distance < self._radius)[0]
+            cand = np.flatnonzero((codes & (_HEAD_BALL | _HEAD_CORE)) == _HEAD_BALL)
             inside[cand] = inside_mesh(
-                x[cand], self.inst.head_vertices, self.inst.head_triangles,
+                x.take(cand, axis=0), self.inst.head_vertices, self.inst.head_triangles,
                 INSIDE_TOL * self._radius,
             )
-        return inside
+        near_f = ((codes & _NEAR_FLAGELLUM) != 0) & ~inside
+        near_h = ((codes & _NEAR_HEAD) != 0) & ~inside
+        return near_f, near_h, inside
 
     def _head_near(self, x: np.ndarray, gradient: bool, precision: str) -> np.ndarray:
         """Head term at targets near the head: SingleLayer.evaluate in the body frame
@@ -488,17 +574,13 @@ class InstantFlow:
 
         shape = (x.shape[0], 3, 3) if gradient else (x.shape[0], 3)
         out = np.full(shape, np.nan)
-        head_distance = np.sqrt(np.sum((x - self.inst.head_center) ** 2, axis=1))
-        inside = self._inside_mask(x, head_distance)
-        near_f = self._flagellum_near_mask(x) & ~inside
-        near_h = (head_distance < self._near_head if self.has_head
-                  else np.zeros_like(inside)) & ~inside
-        rest = ~(inside | near_f | near_h)
+        near_f, near_h, inside = self._classes(x)
+        rest = np.flatnonzero(~(inside | near_f | near_h))
         far_sources = [self._far_flag] + ([self._far_head] if self.has_head else [])
         pts = np.concatenate([p for p, _ in far_sources])
         frc = np.concatenate([f for _, f in far_sources])
-        if rest.any():
-            out[rest] = kernel(x[rest], pts, frc)
+        if rest.size:
+            out[rest] = kernel(x.take(rest, axis=0), pts, frc)
         for mask, flag_near in ((near_f, True), (near_h & ~near_f, False)):
             if not mask.any():
                 continue
@@ -513,7 +595,8 @@ class InstantFlow:
             if near_h.any():
                 xs = x[near_h]
                 out[near_h] += self._head_near(xs, gradient, precision)
-        return self.inst.prefactor * out
+        out *= self.inst.prefactor
+        return out
 
     def velocity(self, targets, precision: str = "double") -> np.ndarray:
         """u at targets (M, 3): an (M, 3) array, NaN inside the head."""

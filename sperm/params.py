@@ -21,10 +21,13 @@ from typing import Any
 #: Head mesh sizes offered: an icosahedron subdivided k = 1..4 times.
 HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 BASE_CONDITIONS = ("free", "clamped")
+#: default local error tolerance of the adaptive time steps (docs/model.md §8.6)
+TOL_DEFAULT = 4e-4
 HYDRODYNAMICS = ("nonlocal", "local")
 
 
-_FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "epsilon", "dt", "perturbation")
+_FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "epsilon", "dt", "tol",
+                 "perturbation")
 
 
 class ParameterError(ValueError):
@@ -65,9 +68,14 @@ class Params:
     Nh : int
         Head boundary elements, one of HEAD_MESH_SIZES. Default 320.
     dt : float
-        Time step in units of tau0, in (0, 0.1]. Default 1e-3.
+        Time step in units of tau0, in (0, 0.1]: the step (tol = 0) or the
+        largest step (tol > 0). Default 1e-3.
+    tol : float
+        Local error tolerance of the adaptive steps (docs/model.md §8.6), in
+        [0, 0.1]; 0 for fixed steps dt. Default TOL_DEFAULT.
     save_every : int
-        Steps between saved records, >= 1. Default 20.
+        Records are saved every save_every * dt of time (every save_every
+        steps when tol = 0), >= 1. Default 20.
     base : str
         "free" (swimming cell with head) or "clamped" (tethered filament, no
         head). Default "free".
@@ -94,6 +102,7 @@ class Params:
     Nf: int = 101
     Nh: int = 320
     dt: float = 1e-3
+    tol: float = TOL_DEFAULT
     save_every: int = 20
     base: str = "free"
     hydrodynamics: str = "nonlocal"
@@ -150,6 +159,7 @@ class Params:
         number("D", 0.0, inf, lo_open=False, hi_open=True)
         number("epsilon", 0.0, 0.1, lo_open=True)
         number("dt", 0.0, 0.1, lo_open=True)
+        number("tol", 0.0, 0.1, lo_open=False)
         number("perturbation", 0.0, inf, lo_open=False, hi_open=True)
         for name, lo in (("Nf", 11), ("save_every", 1), ("seed", 0)):
             value = getattr(self, name)

@@ -2,8 +2,9 @@
 
 docs/model.md sections 8 (time stepping) and 12 (the run file). A Simulation
 holds the model (sperm.swimmer.Swimmer), the stepper (sperm.steppers) with
-its history, and the output writer (sperm.io.RunWriter). It saves every
-``save_every`` steps (record 0 is the initial state), flushes every
+its history, and the output writer (sperm.io.RunWriter). It saves a record
+every save_every * dt of time (record 0 is the initial state; steps land on
+the save times, fixed or adaptive, docs/model.md §8.6), flushes every
 ``flush_every`` records and whenever the loop ends (also by Ctrl-C or an
 error), and stops with SimulationError when the state stops being finite or
 physical, keeping what was saved.
@@ -11,6 +12,7 @@ physical, keeping what was saved.
 
 from __future__ import annotations
 
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -20,7 +22,7 @@ import numpy as np
 
 from flowviz.contract import STATIC, TIME_SERIES
 from sperm.params import Params
-from sperm.steppers import Stepper, get_scheme
+from sperm.steppers import Stepper, StepSizeError, get_scheme
 from sperm.swimmer import Swimmer
 
 __all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "initial_state", "simulate"]
@@ -116,14 +118,24 @@ class Simulation:
         self.swimmer = Swimmer(params)
         self.scheme = get_scheme(params.scheme)
         if _checkpoint is not None:
-            history, self.step_count = self._restore(_checkpoint)
-            self._last_saved = self.step_count
+            history, sizes, controller, self.step_count, self._time = self._restore(_checkpoint)
+            self._work = np.array(_checkpoint["work"], dtype=np.float64)
+            self._last_saved: float | None = self._time
+            self._next_save = round(self._time / self.save_interval) + 1
         else:
             y0 = initial_state(params, self.swimmer) if initial is None else self._initial(initial)
-            history = [(y0, self._initial_disturbance(y0))]
+            history, sizes, controller = [(y0, self._initial_disturbance(y0))], [], [None, None]
             self.step_count = 0
-            self._last_saved = -1
-        self.stepper = Stepper(self.scheme, self.swimmer, params.dt, history)
+            self._time = 0.0
+            self._last_saved = None
+            self._next_save = 0
+            self._work = None  # set from the first record, below
+        self.stepper = Stepper(self.scheme, self.swimmer, params.dt, history, step_sizes=sizes,
+                               tol=params.tol, next_step=controller[0],
+                               last_error=controller[1])
+        if self._work is None:
+            first = self.swimmer.record(*history[0])
+            self._work = np.array([0.0, 0.0, first["active_power"], first["dissipation"]])
         self.output = None if output is None else Path(output)
         self._records: list[tuple[float, dict[str, np.ndarray]]] = []
         self._writer = None
@@ -176,8 +188,9 @@ class Simulation:
         return np.zeros((sw.nf, 3))
 
     def _restore(self, checkpoint: dict[str, Any]):
+        """(history, step sizes, next step, step count, time) of a checkpoint()."""
         p = self.params
-        for key in ("step", "scheme", "state", "disturbance"):
+        for key in ("step", "scheme", "state", "disturbance", "work"):
             if key not in checkpoint:
                 raise ValueError(f"checkpoint lacks {key!r}; it holds {sorted(checkpoint)}")
         if str(checkpoint["scheme"]) != p.scheme:
@@ -192,7 +205,18 @@ class Simulation:
             raise ValueError(
                 f"checkpoint state {state.shape} / disturbance {lag.shape} do not fit Nf = {p.Nf}"
             )
-        return list(zip(state, lag, strict=True)), int(checkpoint["step"])
+        step = int(checkpoint["step"])
+        n_sizes = state.shape[0] - 1
+        sizes = np.asarray(checkpoint.get("step_sizes", np.full(n_sizes, p.dt)), dtype=np.float64)
+        if sizes.shape != (n_sizes,):
+            raise ValueError(f"checkpoint step_sizes {sizes.shape} do not fit its {state.shape[0]} "
+                             f"levels")
+        time = float(checkpoint.get("time", step * p.dt))
+        controller = np.asarray(checkpoint.get("controller", [np.nan, np.nan]), dtype=np.float64)
+        if controller.shape != (2,):
+            raise ValueError(f"checkpoint controller {controller.shape} must hold 2 values")
+        controller = [None if np.isnan(c) else float(c) for c in controller]
+        return list(zip(state, lag, strict=True)), list(sizes), controller, step, time
 
     @classmethod
     def from_checkpoint(cls, params: Params, checkpoint: dict[str, Any], **kw) -> Simulation:
@@ -207,8 +231,13 @@ class Simulation:
     # -- state ----------------------------------------------------------------------
     @property
     def time(self) -> float:
-        """Current time, step_count * dt (units of tau0)."""
-        return self.step_count * self.params.dt
+        """Current time (units of tau0)."""
+        return self._time
+
+    @property
+    def save_interval(self) -> float:
+        """Time between saved records, save_every * dt (units of tau0)."""
+        return self.params.save_every * self.params.dt
 
     def static(self) -> dict[str, np.ndarray]:
         """The static contract variables: s, s_weight, head_vertices, head_triangles, head_area."""
@@ -222,23 +251,37 @@ class Simulation:
         }
 
     def record(self) -> dict[str, np.ndarray]:
-        """Every TIME_SERIES variable of flowviz.contract at the current state (Swimmer.record)."""
-        return self.swimmer.record(self.stepper.y, self.stepper.lag)
+        """Every TIME_SERIES variable of flowviz.contract at the current state.
+
+        Swimmer.record's instantaneous variables, and the active and dissipated
+        work accumulated step by step since t = 0 (docs/model.md §8b).
+        """
+        out = self.swimmer.record(self.stepper.y, self.stepper.lag)
+        out["active_work"] = np.float64(self._work[0])
+        out["dissipated_work"] = np.float64(self._work[1])
+        return out
 
     def checkpoint(self) -> dict[str, Any]:
         """Everything that continues the run exactly: step, time, scheme, state and lag history.
 
         ``state`` (k, 3 Nf + 3) holds the scheme's past states (oldest first;
         phi, n_plus, n_minus, x0 each, the head angle is phi(0)), ``disturbance``
-        (k, Nf, 3) the lagged disturbance velocities u^d that go with them.
+        (k, Nf, 3) the lagged disturbance velocities u^d that go with them,
+        ``step_sizes`` (k - 1) the steps between them, ``controller`` the step
+        the adaptive controller tries next and its last error norm (docs/model.md
+        §8.6), and ``work`` (W_a, W_d, P_a, P_d) the
+        accumulated works with the powers of the last step.
         """
-        history = self.stepper.history
+        st = self.stepper
         return {
             "step": np.int64(self.step_count),
             "time": np.float64(self.time),
             "scheme": self.params.scheme,
-            "state": np.stack([y for y, _ in history]),
-            "disturbance": np.stack([lag for _, lag in history]),
+            "state": np.stack([y for y, _ in st.history]),
+            "disturbance": np.stack([lag for _, lag in st.history]),
+            "step_sizes": np.array(st.step_sizes, dtype=np.float64),
+            "controller": np.array([st.next_step, st.last_error]),
+            "work": self._work.copy(),
         }
 
     # -- the run loop -----------------------------------------------------------------
@@ -261,7 +304,7 @@ class Simulation:
             raise SimulationError(self._blowup_message(bad))
 
     def _blowup_message(self, what: str) -> str:
-        saved = self._last_saved * self.params.dt if self._last_saved >= 0 else None
+        saved = self._last_saved
         kept = "nothing was saved" if saved is None else f"records up to t = {saved:g} are kept"
         return (
             f"blow-up at step {self.step_count} (t = {self.time:g}): {what}; {kept}. "
@@ -274,55 +317,56 @@ class Simulation:
             self._writer.append(self.time, record, self.checkpoint())
         else:
             self._records.append((self.time, record))
-        self._last_saved = self.step_count
+        self._last_saved = self.time
+        self._next_save = round(self.time / self.save_interval) + 1
         self._unflushed += 1
         if self._writer is not None and self._unflushed >= self.flush_every:
             self._writer.flush()
             self._unflushed = 0
 
     def run(self, t_end: float, stop=None):
-        """Advance to ``t_end`` (rounded to whole steps) and return the saved records.
+        """Advance to ``t_end`` and return the saved records.
 
-        Returns an xarray Dataset (docs/dataset.md): read back from the run file
-        when ``output`` is given, else built in memory with the same variables.
-        ``stop``, if given, is called after every step; a true value ends the run
-        as Ctrl-C does (KeyboardInterrupt, after the file is flushed and closed).
-        The CLI's signal handlers use it, since an exception raised from a signal
-        handler can be lost inside compiled code.
+        Steps land exactly on every save time k * save_interval and on t_end
+        (docs/model.md §8.6: a step is shortened, or the steps to the next save
+        time made equal, never lengthened beyond dt). Returns an xarray Dataset
+        (docs/dataset.md): read back from the run file when ``output`` is given,
+        else built in memory with the same variables. ``stop``, if given, is
+        called after every step; a true value ends the run as Ctrl-C does
+        (KeyboardInterrupt, after the file is flushed and closed). The CLI's
+        signal handlers use it, since an exception raised from a signal handler
+        can be lost inside compiled code.
         """
         p = self.params
         t_end = float(t_end)
-        if not np.isfinite(t_end) or t_end < self.time - 0.5 * p.dt:
+        eps = 1e-9 * p.dt
+        if not np.isfinite(t_end) or t_end < self.time - eps:
             raise ValueError(
                 f"t_end = {t_end!r} must be finite and >= the current time {self.time}"
             )
-        n_end = round(t_end / p.dt)
         if self.output is not None and self._writer is None:
             self._open_writer(resume=True)
         self._unflushed = 0
         from tqdm.auto import tqdm
 
         bar = tqdm(
-            total=n_end - self.step_count,
+            total=round(max(t_end - self.time, 0.0), 6),
             disable=not (self.progress and sys.stderr.isatty()),
-            unit="step",
+            unit="tau0",
             desc=f"t_end = {t_end:g}",
+            bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} [{elapsed}<{remaining}]",
         )
         try:
-            if self._last_saved < self.step_count and self.step_count % p.save_every == 0:
+            if self._next_save * self.save_interval <= self.time + eps:
                 self._save()
             with np.errstate(all="ignore"):
-                while self.step_count < n_end:
-                    try:
-                        self.stepper.step()
-                    except (FloatingPointError, ValueError, np.linalg.LinAlgError) as err:
-                        self.step_count += 1
-                        raise SimulationError(self._blowup_message(str(err))) from err
-                    self.step_count += 1
+                while self.time < t_end - eps:
+                    target = min(self._next_save * self.save_interval, t_end)
+                    h = self._advance(target)
+                    bar.update(h)
                     self._check()
-                    if self.step_count % p.save_every == 0:
+                    if self._next_save * self.save_interval <= self.time + eps:
                         self._save()
-                    bar.update()
                     if stop is not None and stop():
                         raise KeyboardInterrupt(f"stopped at step {self.step_count}")
         finally:
@@ -331,6 +375,27 @@ class Simulation:
                 self._writer.close()
                 self._writer = None
         return self.dataset()
+
+    def _advance(self, target: float) -> float:
+        """One step towards ``target`` (landing on it exactly); returns the step size."""
+        st = self.stepper
+        remaining = target - self.time
+        want = min(st.dt, st.next_step) if st.tol > 0.0 else st.dt
+        n_left = max(math.ceil(remaining / want - 1e-6), 1)
+        try:
+            h = st.advance(remaining / n_left)
+        except (FloatingPointError, ValueError, np.linalg.LinAlgError, StepSizeError) as err:
+            self.step_count += 1
+            raise SimulationError(self._blowup_message(str(err))) from err
+        self.step_count += 1
+        powers = np.array(self.swimmer.last_powers)
+        self._work[:2] += 0.5 * h * (self._work[2:] + powers)  # trapezoid over the step
+        self._work[2:] = powers
+        if n_left == 1 and abs(h - remaining) <= 1e-9 * h:
+            self._time = target  # exactly on the save time or t_end
+        else:
+            self._time += h
+        return h
 
     def dataset(self):
         """The saved records as an xarray Dataset (from the run file if there is one)."""

@@ -1,18 +1,39 @@
 """Time-stepping schemes: linearly implicit (IMEX) backward-differentiation formulas.
 
-docs/model.md section 8. A scheme of order k advances the state y with
+docs/model.md section 8. A scheme of order k advances the state y over a step
+h_n = t_{n+1} - t_n with
 
-    y^{n+1} = sum_j alpha_j y^{n-j} + gamma dt ydot^{n+1},                      (8.1)
+    y^{n+1} = sum_j alpha_j y^{n-j} + gamma h_n ydot^{n+1},                     (8.1)
 
 where ydot^{n+1} is given by the problem's ``rate(y_star, y_expl, h, lag)``:
 the problem's stiff linear part is evaluated on the new state
-y_expl + h ydot (y_expl = sum_j alpha_j y^{n-j}, h = gamma dt), everything
+y_expl + h ydot (y_expl = sum_j alpha_j y^{n-j}, h = gamma h_n), everything
 else on the extrapolated state y_star = sum_j e_j y^{n-j}, and the lagged
 quantities (the swimmer's disturbance velocity u^d) are extrapolated with the
 same weights e_j from their values after the previous steps. The rate returns
 the lagged quantity of the new step with ydot. This is SBDF-k (semi-implicit
-BDF; Ascher, Ruuth & Wetton 1995): BDF-k for the implicit part, k-th order
-extrapolation for the explicit part; order k, A(alpha)-stable implicit part.
+BDF; Ascher, Ruuth & Wetton 1995) in its variable-step form (Wang & Ruuth
+2008): BDF-k for the implicit part, k-th order extrapolation for the explicit
+part; order k. The coefficients depend on the step ratios omega = h_n/h_{n-1}.
+
+Adaptive steps (docs/model.md section 8.6): the local error of a step is
+estimated by Milne's device, from the distance between y^{n+1} and the
+extrapolation of degree k through the last k + 1 levels,
+
+    est = r/(1 + r) (y^{n+1} - y_pred),   r = gamma h_n / (t_{n+1} - t_{n-k}),  (8.2)
+
+(r is the ratio of the BDF-k error constant to the predictor's, exact for
+variable steps), and :meth:`Stepper.advance` accepts a step when the problem's
+``error_norm(est, y) / tol`` =: err is at most 1, choosing the next step by the
+PI controller (Gustafsson 1991; Hairer & Wanner, section IV.2)
+
+    h_new = h 0.9 err^(-0.7/(k+1)) err_prev^(0.4/(k+1)),                      (8.3)
+
+clipped to [0.2 h, 2 h] (within the zero-stability bound omega < 1 + sqrt 2 of
+variable-step BDF2) and to h after a rejection; a rejected step is retried
+with h 0.9 err^(-1/(k+1)) (at most 0.9 h, at least 0.2 h). The PI term damps
+the accept/reject cycles where the step is limited by the stability of the
+explicit parts rather than by accuracy.
 
 Schemes are small classes registered by name in SCHEMES; Params.scheme names
 one. A k-step scheme starts with the lower-order members of its family
@@ -29,21 +50,42 @@ import numpy as np
 
 from sperm.params import ParameterError
 
-__all__ = ["SBDF1", "SBDF2", "SCHEMES", "Problem", "Scheme", "Stepper", "get_scheme", "register"]
+__all__ = [
+    "SBDF1", "SBDF2", "SCHEMES", "Problem", "Scheme", "StepSizeError", "Stepper",
+    "get_scheme", "register",
+]
+
+#: step-size controller: safety factor and the bounds of h_new / h
+SAFETY, GROW_MAX, SHRINK_MIN = 0.9, 2.0, 0.2
+#: an adaptive step shorter than this fraction of the largest step is a failure
+H_MIN_FRACTION = 1e-6
+
+
+class StepSizeError(RuntimeError):
+    """The adaptive step size fell below H_MIN_FRACTION of the largest step."""
 
 
 class Problem(Protocol):
     """What a scheme needs from a problem (sperm.swimmer.Swimmer implements it)."""
 
     def rate(self, y_star: np.ndarray, y_expl: np.ndarray, h: float, lag):
-        """Return (ydot, lag_new): ydot with the implicit part on y_expl + h ydot."""
+        """Return (ydot, lag_new): ydot with the implicit part on y_expl + h ydot.
+
+        lag_new may be a function of no arguments giving it: it is called only if
+        the step is accepted (a rejected adaptive step then costs no lagged work).
+        """
+
+    def error_norm(self, est: np.ndarray, y: np.ndarray) -> float:
+        """Size of the local error estimate est of a step to y (<= 1: accept). Adaptive only."""
 
 
 class Scheme(ABC):
     """A linearly implicit multistep scheme, Eq. (8.1) of docs/model.md.
 
-    Subclasses set ``name``, ``order`` and ``coefficients(k)`` -> (alpha, gamma,
-    extrap) for k available past levels (newest first), k = 1..``steps``.
+    Subclasses set ``name``, ``order`` and ``coefficients(ratios)`` -> (alpha,
+    gamma, extrap), where ``ratios`` holds omega_j = h_{n-j}/h_{n-j-1} for the
+    available past steps (newest first; empty for the first step), so that
+    len(ratios) + 1 past levels exist; a scheme uses at most ``steps`` of them.
     """
 
     name: str = ""
@@ -51,8 +93,9 @@ class Scheme(ABC):
     steps: int = 1
 
     @abstractmethod
-    def coefficients(self, k: int) -> tuple[tuple[float, ...], float, tuple[float, ...]]:
-        """(alpha, gamma, extrap) of Eq. (8.1) given k past levels."""
+    def coefficients(self, ratios: Sequence[float]) -> tuple[tuple[float, ...], float,
+                                                             tuple[float, ...]]:
+        """(alpha, gamma, extrap) of Eq. (8.1) given the step ratios (newest first)."""
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
@@ -77,23 +120,27 @@ def get_scheme(name: str) -> Scheme:
 
 @register
 class SBDF1(Scheme):
-    """IMEX Euler: y^{n+1} = y^n + dt ydot(implicit on y^{n+1}, explicit on y^n). Order 1."""
+    """IMEX Euler: y^{n+1} = y^n + h ydot(implicit on y^{n+1}, explicit on y^n). Order 1."""
 
     name = "sbdf1"
     order = 1
     steps = 1
 
-    def coefficients(self, k: int):
+    def coefficients(self, ratios):
         return (1.0,), 1.0, (1.0,)
 
 
 @register
 class SBDF2(Scheme):
-    """SBDF2: y^{n+1} = (4 y^n - y^{n-1})/3 + (2/3) dt ydot, extrapolation 2 y^n - y^{n-1}.
+    """Variable-step SBDF2; omega = h_n/h_{n-1}:
 
-    Order 2; the first step is SBDF1 (its O(dt^2) local error keeps order 2).
-    A lagged algebraic loop of gain g (the swimmer's disturbance velocity,
-    docs/model.md §8.2) propagates errors by z^2 - 2 g z + g = 0: stable for
+    y^{n+1} = [(1 + omega)^2 y^n - omega^2 y^{n-1}]/(1 + 2 omega)
+              + (1 + omega)/(1 + 2 omega) h_n ydot,
+    extrapolation (1 + omega) y^n - omega y^{n-1}; at omega = 1 the familiar
+    (4 y^n - y^{n-1})/3 + (2/3) h ydot and 2 y^n - y^{n-1}. Order 2; the first
+    step is SBDF1 (its O(h^2) local error keeps order 2). A lagged algebraic
+    loop of gain g (the swimmer's disturbance velocity, docs/model.md §8.2)
+    propagates errors by z^2 - 2 g z + g = 0 at constant steps: stable for
     -1/3 < g < 1 (the plain lag of SBDF1: |g| < 1).
     """
 
@@ -101,10 +148,12 @@ class SBDF2(Scheme):
     order = 2
     steps = 2
 
-    def coefficients(self, k: int):
-        if k < 2:
-            return SBDF1().coefficients(1)
-        return (4.0 / 3.0, -1.0 / 3.0), 2.0 / 3.0, (2.0, -1.0)
+    def coefficients(self, ratios):
+        if not ratios:
+            return SBDF1().coefficients(())
+        w = float(ratios[0])
+        d = 1.0 + 2.0 * w
+        return ((1.0 + w) ** 2 / d, -(w * w) / d), (1.0 + w) / d, (1.0 + w, -w)
 
 
 def _combine(weights: Sequence[float], values: Sequence) -> np.ndarray:
@@ -114,26 +163,64 @@ def _combine(weights: Sequence[float], values: Sequence) -> np.ndarray:
     return out
 
 
+
+
+def _extrapolation_weights(times: Sequence[float], t: float) -> list[float]:
+    """Lagrange weights at t of the interpolant through ``times`` (newest first)."""
+    weights = []
+    for j, tj in enumerate(times):
+        w = 1.0
+        for m, tm in enumerate(times):
+            if m != j:
+                w *= (t - tm) / (tj - tm)
+        weights.append(w)
+    return weights
+
+
 class Stepper:
-    """Advance a Problem with a Scheme; keeps the history the scheme needs.
+    """Advance a Problem with a Scheme; keeps the history the scheme and its error need.
 
     Parameters
     ----------
     scheme : Scheme
     problem : Problem
-    dt : time step
+    dt : the step of :meth:`step`; the largest step of :meth:`advance`
     history : list of (y, lag) pairs, oldest first (at least one: the initial
-        state and its lagged quantity); at most ``scheme.steps`` are kept.
+        state and its lagged quantity); at most ``scheme.steps + 1`` are kept
+        (the last one for the error estimate, Eq. (8.2)).
+    step_sizes : the steps between consecutive history levels (len(history) - 1
+        values, oldest first); default dt each.
+    tol : local error tolerance of :meth:`advance` (the problem's error_norm
+        divides by it); 0 for fixed steps.
+    next_step : the step :meth:`advance` tries first (default dt; adaptive:
+        dt min(0.1, sqrt(tol)), since the first ``steps`` steps have no error
+        estimate, and an O(h^2) start error stays below tol for O(1) rates).
+    last_error : the controller's memory (8.3), default 1.
     """
 
-    def __init__(self, scheme: Scheme, problem: Problem, dt: float, history) -> None:
+    def __init__(self, scheme: Scheme, problem: Problem, dt: float, history,
+                 step_sizes: Sequence[float] | None = None, tol: float = 0.0,
+                 next_step: float | None = None, last_error: float | None = None) -> None:
         if not history:
             raise ValueError("history must hold at least the initial (y, lag) pair")
         self.scheme = scheme
         self.problem = problem
         self.dt = float(dt)
+        self.tol = float(tol)
+        keep = scheme.steps + 1
         self.history = [(np.array(y, dtype=np.float64), np.array(lag, dtype=np.float64))
-                        for y, lag in history][-scheme.steps :]
+                        for y, lag in history][-keep:]
+        n_steps = len(self.history) - 1
+        sizes = [self.dt] * n_steps if step_sizes is None else [float(h) for h in step_sizes]
+        if len(sizes) < n_steps or any(not h > 0.0 for h in sizes):
+            raise ValueError(f"step_sizes must hold {n_steps} positive steps, got {sizes}")
+        self.step_sizes = sizes[len(sizes) - n_steps:] if n_steps else []
+        if next_step is None:  # the first steps have no error estimate: start small
+            next_step = self.dt if self.tol == 0.0 else self.dt * min(0.1, self.tol**0.5)
+        self.next_step = float(next_step)
+        #: error norm (in units of tol) of the last accepted estimated step, for (8.3)
+        self.last_error = 1.0 if last_error is None else float(last_error)
+        self.n_rejected = 0
 
     @property
     def y(self) -> np.ndarray:
@@ -145,19 +232,95 @@ class Stepper:
         """The newest lagged quantity."""
         return self.history[-1][1]
 
-    def step(self) -> np.ndarray:
-        """One step of Eq. (8.1); returns the new state."""
-        k = len(self.history)
-        alpha, gamma, extrap = self.scheme.coefficients(k)
-        past = self.history[::-1][: len(alpha)]
+    def _attempt(self, h: float):
+        """A step of size h from the history: (y_new, lag_new, gamma, order used).
+
+        lag_new is as the problem's rate returned it (maybe a deferred function).
+        """
+        past = self.history[::-1]
+        sizes = [h, *self.step_sizes[::-1]]
+        ratios = [sizes[j] / sizes[j + 1] for j in range(len(past) - 1)]
+        alpha, gamma, extrap = self.scheme.coefficients(ratios)
         ys = [y for y, _ in past]
         lags = [lag for _, lag in past]
-        y_expl = _combine(alpha, ys)
+        y_expl = _combine(alpha, ys[: len(alpha)])
         y_star = _combine(extrap, ys[: len(extrap)])
         lag = _combine(extrap, lags[: len(extrap)])
-        h = gamma * self.dt
-        ydot, lag_new = self.problem.rate(y_star, y_expl, h, lag)
-        y_new = y_expl + h * ydot
+        hg = gamma * h
+        ydot, lag_new = self.problem.rate(y_star, y_expl, hg, lag)
+        return y_expl + hg * ydot, lag_new, gamma, len(alpha)
+
+    def _accept(self, h: float, y_new: np.ndarray, lag_new) -> None:
+        if callable(lag_new):
+            lag_new = lag_new()
         self.history.append((y_new, np.asarray(lag_new, dtype=np.float64)))
-        del self.history[: -self.scheme.steps]
+        self.step_sizes.append(h)
+        keep = self.scheme.steps + 1
+        del self.history[:-keep]
+        del self.step_sizes[: max(len(self.step_sizes) - (len(self.history) - 1), 0)]
+
+    def local_error(self, y_new: np.ndarray, h: float, gamma: float, order: int):
+        """Milne's estimate (8.2) of the local error of a step to y_new; None without history."""
+        if len(self.history) < order + 1:
+            return None
+        times = [0.0]
+        for size in self.step_sizes[::-1][:order]:
+            times.append(times[-1] - size)
+        ys = [y for y, _ in self.history[::-1][: order + 1]]
+        y_pred = _combine(_extrapolation_weights(times, h), ys)
+        r = gamma * h / (h - times[-1])
+        return (r / (1.0 + r)) * (y_new - y_pred)
+
+    def step(self, h: float | None = None) -> np.ndarray:
+        """One step of Eq. (8.1) of size h (default dt), always accepted; the new state."""
+        h = self.dt if h is None else float(h)
+        y_new, lag_new, _, _ = self._attempt(h)
+        self._accept(h, y_new, lag_new)
         return y_new
+
+    def advance(self, h_max: float) -> float:
+        """One accepted adaptive step of at most h_max (and dt); returns its size.
+
+        Tries ``next_step``; rejects while the error norm (8.2) exceeds 1 (or is
+        not finite), shrinking the step; sets ``next_step`` by the PI controller
+        (8.3) from the accepted step's error and the previous one's, without
+        growth right after a rejection. With tol = 0 this is :meth:`step` of
+        min(h_max, dt). Raises StepSizeError below H_MIN_FRACTION dt.
+        """
+        if self.tol == 0.0:
+            h = min(float(h_max), self.dt)
+            y_new, lag_new, _, _ = self._attempt(h)
+            self._accept(h, y_new, lag_new)
+            return h
+        proposal = min(self.dt, self.next_step)
+        h = min(float(h_max), proposal)
+        clipped = h < proposal  # shortened to land on h_max
+        rejected = False
+        while True:
+            y_new, lag_new, gamma, order = self._attempt(h)
+            est = self.local_error(y_new, h, gamma, order)
+            err = 0.0 if est is None else self.problem.error_norm(est, y_new) / self.tol
+            if np.isfinite(err) and err <= 1.0:
+                self._accept(h, y_new, lag_new)
+                if est is None:
+                    factor = 1.0
+                else:
+                    k = order + 1
+                    e = max(err, 1e-10)
+                    factor = SAFETY * e ** (-0.7 / k) * max(self.last_error, 1e-10) ** (0.4 / k)
+                    self.last_error = e
+                factor = min(1.0 if rejected else GROW_MAX, max(SHRINK_MIN, factor))
+                candidate = h * factor
+                # a step shortened to land on h_max says little about the next one
+                self.next_step = min(self.dt, max(candidate, proposal) if clipped else candidate)
+                return h
+            self.n_rejected += 1
+            clipped, rejected = False, True
+            shrink = SHRINK_MIN if not np.isfinite(err) else SAFETY * err ** (-1.0 / (order + 1))
+            h *= min(SAFETY, max(SHRINK_MIN, shrink))
+            if h < H_MIN_FRACTION * self.dt:
+                raise StepSizeError(
+                    f"the adaptive step fell to {h:.3g} (< {H_MIN_FRACTION:g} dt) with error "
+                    f"norm {err:.3g} x tol = {self.tol:g}: the solution is not smooth in time "
+                    f"(a blow-up?)"
+                )

@@ -286,6 +286,15 @@ class Swimmer:
         out[1] += (sig * sub).sum(axis=0)
         return out
 
+    def error_norm(self, est: np.ndarray, y: np.ndarray) -> float:
+        """Size of a step's local error estimate (stepper protocol): max |est| over the state.
+
+        The state's blocks phi (rad), n_pm (fractions in [0, 1]) and x0 (units of L)
+        are all O(1) quantities, so one absolute tolerance serves them
+        (docs/model.md section 8.6).
+        """
+        return float(np.max(np.abs(est)))
+
     def head_contact(self, y: np.ndarray) -> np.ndarray:
         """Indices of the flagellum nodes inside the head (free swimmer), else empty.
 
@@ -574,7 +583,9 @@ class Swimmer:
         extrapolated disturbance ``lag`` and the moment balance imposed on
         phi_expl + h phidot; the motor kinetics then use the new sliding rate and
         treat the (linear in n) reaction and diffusion implicitly. Returns
-        (dy/dt, u^d of the new forces) and keeps the solution in ``last_solution``.
+        (dy/dt, a function giving the u^d of the new forces, which the stepper
+        calls for accepted steps only) and keeps the solution in ``last_solution``
+        and its powers in ``last_powers``.
         """
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
         phi_e, np_e, nm_e, _ = self.unpack(y_expl)
@@ -582,8 +593,31 @@ class Swimmer:
         delta_dot = dynein.sliding_rate(sol.phi_dot)
         ndot = [self._motor_rate(ne, sign, delta_dot, h) for ne, sign in ((np_e, 1), (nm_e, -1))]
         self.last_solution = sol
+        self.last_powers = self.step_powers(sol, n_plus, n_minus, phi_e + h * sol.phi_dot)
         ydot = self.pack(sol.phi_dot, ndot[0], ndot[1], sol.base_velocity)
-        return ydot, self.disturbance(sol, self.head_traction(sol))
+        return ydot, lambda: self.disturbance(sol, self.head_traction(sol))
+
+    def step_powers(self, sol: Solution, n_plus, n_minus, phi_new) -> tuple[float, float]:
+        """(P_a, P_d) of a step's solution, as its balances hold them (docs/model.md §8b).
+
+        The step solves the moment balance on phi_new with the motor fractions
+        n_pm (the extrapolated state): P_a = sum w' mu_a f_m dDelta/dt with that
+        f_m, so that P_a - P_N = dE/dt(phi_new) for the step's rates exactly;
+        P_d = sum_i w_i f_f,i . (v_i - v(0) - dphi/dt(0) e_z x (x_i - x(0))), the
+        power on the fluid of flagellum and head, the head's part reduced to the
+        flagellum's by the global force and torque balances (the head moves
+        rigidly and the cell is force- and torque-free; clamped: v(0) = 0 =
+        dphi/dt(0)). With x and v the same cumulative trapezoid of t and phidot n
+        (sperm.flagellum), v - v(0) - dphi/dt(0) e_z x (x - x(0)) is exactly the
+        cumulative trapezoid of dDelta/dt n. Their step-by-step time integrals are
+        the run's active and dissipated work.
+        """
+        delta_dot = dynein.sliding_rate(sol.phi_dot)
+        f_m = dynein.active_force(n_plus, n_minus, dynein.sliding(phi_new), delta_dot, self.params)
+        p_a = float(self.energy_weight @ (f_m * delta_dot))
+        relative = flagellum.cumulative_integral(delta_dot[:, None] * sol.n, axis=0)
+        p_d = float(self.w @ np.einsum("ij,ij->i", sol.f_flagellum, relative))
+        return p_a, p_d
 
     def _motor_rate(self, n_expl, filament, delta_dot, h):
         """dn/dt with n_new = n_expl + h dn/dt in the (linear) reaction and diffusion."""

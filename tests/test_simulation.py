@@ -26,7 +26,7 @@ def _phi_at(p: Params, t_end: float) -> np.ndarray:
 def test_time_convergence_of_the_nonlinear_run(hydrodynamics, scheme, order):
     """phi(t = 0.4) for dt, dt/2, dt/4: successive differences fall by 2^order."""
     p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, perturbation=0.2, hydrodynamics=hydrodynamics,
-               scheme=scheme, save_every=25)
+               scheme=scheme, save_every=25, tol=0.0)
     phis = [_phi_at(p.replace(dt=dt), 0.4) for dt in (4e-3, 2e-3, 1e-3)]
     e1 = np.abs(phis[0] - phis[1]).max()
     e2 = np.abs(phis[1] - phis[2]).max()
@@ -37,7 +37,7 @@ def test_time_convergence_of_the_nonlinear_run(hydrodynamics, scheme, order):
 def test_space_convergence_of_the_nonlinear_run():
     """phi(t = 0.2) on Nf = 21, 41, 81 at the common points: differences fall by 4."""
     p = Params(Sp=4, mu_a=5820, Nh=80, perturbation=0.2, dt=5e-4, save_every=100,
-               hydrodynamics="local")
+               hydrodynamics="local", tol=0.0)
     phis = [_phi_at(p.replace(Nf=nf), 0.2)[:: (nf - 1) // 20] for nf in (21, 41, 81)]
     e1 = np.abs(phis[0] - phis[1]).max()
     e2 = np.abs(phis[1] - phis[2]).max()
@@ -133,8 +133,9 @@ def test_records_follow_the_contract_and_the_file_matches_memory(tmp_path):
     disk.close()
 
 
-def test_checkpoint_continues_exactly():
-    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=5, perturbation=0.1)
+@pytest.mark.parametrize("tol", [0.0, 1e-4])
+def test_checkpoint_continues_exactly(tol):
+    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=5, perturbation=0.1, tol=tol)
     whole = Simulation(p, progress=False)
     full = whole.run(0.06)
     first = Simulation(p, progress=False)
@@ -143,6 +144,37 @@ def test_checkpoint_continues_exactly():
     rest = second.run(0.06)
     np.testing.assert_array_equal(rest.phi.values, full.phi.values[-rest.sizes["time"] :])
     np.testing.assert_array_equal(second.stepper.y, whole.stepper.y)
+
+
+def test_adaptive_run_lands_on_the_save_times():
+    """tol > 0: steps of varying size, each record exactly at k save_every dt (docs §8.6)."""
+    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=5, perturbation=0.1, tol=1e-5)
+    sim = Simulation(p, progress=False)
+    ds = sim.run(0.2)
+    interval = p.save_every * p.dt
+    np.testing.assert_array_equal(ds.time.values, np.arange(41) * interval)
+    assert sim.step_count > 0.2 / p.dt  # the start is taken in small steps
+    assert sim.stepper.next_step <= p.dt
+
+
+def test_accumulated_work_is_the_time_integral_of_the_powers():
+    """active_work, dissipated_work against the trapezoid of the saved powers, saved every step.
+
+    The step's own powers (Swimmer.step_powers) and the instantaneous powers of the
+    records differ at O(dt) per step only where the state is extrapolated, so in a
+    smooth transient both integrals agree to a small fraction; and the step powers
+    close the discrete budget W_a - W_N = Delta E (checked in the validation tests).
+    """
+    p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, save_every=1, perturbation=0.2)
+    ds = sperm.simulate(p, 0.3, progress=False)
+    t = ds.time.values
+    for work, power in (("active_work", "active_power"), ("dissipated_work", "dissipation")):
+        w = ds[work].values
+        trap = np.concatenate(([0.0], np.cumsum(0.5 * np.diff(t) * (ds[power].values[1:]
+                                                                   + ds[power].values[:-1]))))
+        scale = np.abs(trap).max()
+        assert w[0] == 0.0
+        assert np.abs(w - trap).max() < 0.01 * scale, (work, np.abs(w - trap).max(), scale)
 
 
 # -- bad input and blow-up ---------------------------------------------------------------------
@@ -159,7 +191,8 @@ def test_bad_parameters_are_rejected():
 
 
 def test_blow_up_stops_with_simulation_error_and_keeps_the_records(tmp_path):
-    p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, dt=0.05, save_every=1, perturbation=0.1)
+    # fixed steps far beyond stability (adaptive steps would shrink and survive)
+    p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, dt=0.05, tol=0.0, save_every=1, perturbation=0.1)
     path = tmp_path / "blowup.nc"
     with pytest.raises(SimulationError, match="blow-up"):
         sperm.simulate(p, 50.0, output=path, progress=False)

@@ -54,6 +54,94 @@ def test_every_scheme_has_its_order(name):
     assert order - 0.15 < slope < order + 0.3, (name, slope, errors)
 
 
+def _riccati_variable_error(n_steps: int, t_end: float = 2.0) -> float:
+    """SBDF2 on the Riccati problem, steps h_k proportional to 1 + 0.6 sin(6 pi k / n)."""
+    weights = 1.0 + 0.6 * np.sin(6.0 * np.pi * np.arange(n_steps) / n_steps)
+    steps = t_end * weights / weights.sum()
+    y0 = np.array([1.0])
+    stepper = Stepper(get_scheme("sbdf2"), _Riccati(), steps.max(), [(y0, y0**2)])
+    for h in steps:
+        stepper.step(h)
+    return abs(stepper.y[0] - 1.0 / (1.0 + t_end))
+
+
+def test_variable_step_sbdf2_keeps_order_2():
+    """Smoothly varying steps, h_max / h_min = 4 (Wang & Ruuth coefficients, docs §8.6)."""
+    counts = np.array([100, 200, 400, 800])
+    errors = np.array([_riccati_variable_error(n) for n in counts])
+    slope = np.polyfit(np.log(1.0 / counts), np.log(errors), 1)[0]
+    assert 1.85 < slope < 2.3, (slope, errors)
+
+
+class _Decay:
+    """y' = -y, all implicit: SBDF2 is plain variable-step BDF2 here."""
+
+    def rate(self, y_star, y_expl, h, lag):
+        return -y_expl / (1.0 + h), lag
+
+    def error_norm(self, est, y):
+        return float(np.max(np.abs(est)))
+
+
+@pytest.mark.parametrize("ratios", [(1.0, 1.0), (1.7, 0.6), (0.5, 1.3)])
+def test_milne_estimate_is_the_local_error_of_bdf2(ratios):
+    """Eq. (8.2) against the true local error: from exact past values y = e^-t, one step.
+
+    The estimate r/(1 + r) (y_new - y_pred) must equal y_new - e^-t_new to leading
+    order in h for any step ratios (here within 3 % at h = 0.01).
+    """
+    h = 0.01
+    w1, w0 = ratios  # h_n / h_{n-1}, h_{n-1} / h_{n-2}
+    h1 = h / w1
+    h2 = h1 / w0
+    t = np.array([0.0, h2, h2 + h1])
+    history = [(np.exp(-tk) * np.ones(1), np.zeros(1)) for tk in t]
+    stepper = Stepper(get_scheme("sbdf2"), _Decay(), 1.0, history, step_sizes=[h2, h1])
+    y_new, _, gamma, order = stepper._attempt(h)
+    est = stepper.local_error(y_new, h, gamma, order)
+    true = y_new - np.exp(-(t[-1] + h))
+    assert order == 2
+    assert abs(est[0] / true[0] - 1.0) < 0.03, (est, true)
+
+
+def _riccati_adaptive(tol: float, t_end: float = 2.0):
+    y0 = np.array([1.0])
+    stepper = Stepper(get_scheme("sbdf2"), _RiccatiAdaptive(), 0.2, [(y0, y0**2)], tol=tol)
+    t, n = 0.0, 0
+    while t < t_end - 1e-12:
+        t += stepper.advance(t_end - t)
+        n += 1
+    return abs(stepper.y[0] - 1.0 / (1.0 + t_end)), n, stepper
+
+
+class _RiccatiAdaptive(_Riccati):
+    def error_norm(self, est, y):
+        return float(np.max(np.abs(est)))
+
+
+def test_adaptive_steps_follow_the_tolerance():
+    """Error per step ~ tol: the global error falls with tol, the steps grow as tol^(-1/3)."""
+    err_loose, n_loose, _ = _riccati_adaptive(1e-5)
+    err_tight, n_tight, tight = _riccati_adaptive(1e-8)
+    assert err_tight < err_loose / 100.0, (err_loose, err_tight)
+    assert 5.0 < n_tight / n_loose < 20.0, (n_loose, n_tight)  # 1000^(1/3) = 10
+    assert all(h <= 0.2 for h in tight.step_sizes)
+
+
+def test_adaptive_step_gives_up_on_a_non_finite_rate():
+    class Broken(_RiccatiAdaptive):
+        def rate(self, y_star, y_expl, h, lag):
+            return np.full_like(y_expl, np.nan), lag
+
+    from sperm.steppers import StepSizeError
+
+    y0 = np.array([1.0])
+    stepper = Stepper(get_scheme("sbdf2"), Broken(), 0.1, [(y0, y0), (y0, y0), (y0, y0)],
+                      tol=1e-6)
+    with pytest.raises(StepSizeError, match="adaptive step fell"):
+        stepper.advance(0.1)
+
+
 def test_unknown_scheme_is_rejected():
     from sperm import ParameterError
 
@@ -203,7 +291,7 @@ def test_energy_budget_residual_falls_with_dt():
     The residual is r(dt) = r_space(ds) + O(dt^2) (SBDF2 and the centred difference);
     r(dt) - r(dt_min) must fall at order 2.
     """
-    p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, perturbation=0.2, hydrodynamics="local")
+    p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, perturbation=0.2, hydrodynamics="local", tol=0.0)
     values = {}
     for dt in (4e-3, 2e-3, 1e-3, 5e-4):
         t, r, _ = _energy_residual(p.replace(dt=dt), 0.4)
@@ -212,6 +300,21 @@ def test_energy_budget_residual_falls_with_dt():
     diffs = np.array([abs(values[dt] - values[5e-4]) for dt in dts])
     slope = np.polyfit(np.log(dts), np.log(diffs), 1)[0]
     assert 1.7 < slope < 2.5, (slope, values)
+
+
+def test_step_powers_are_the_recorded_powers_at_the_same_state(free_run):
+    """Swimmer.step_powers' reduced P_d (head part by the global balances) against the
+    record's P_d with the head's surface integral, and P_a, at one solved state."""
+    sim = Simulation(FREE, progress=False)
+    sim.run(0.05)
+    sw = sim.swimmer
+    y, lag = sim.stepper.y, sim.stepper.lag
+    phi, n_plus, n_minus, x0 = sw.unpack(y)
+    sol = sw.solve(phi, n_plus, n_minus, x0, lag)
+    p_a, p_d = sw.step_powers(sol, n_plus, n_minus, phi)
+    record = sw.record(y, lag)
+    assert p_a == pytest.approx(float(record["active_power"]), rel=1e-12)
+    assert p_d == pytest.approx(float(record["dissipation"]), rel=1e-9)
 
 
 # -- the discrete energy identity (docs/model.md §8b) ------------------------------------

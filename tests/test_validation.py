@@ -159,20 +159,23 @@ def test_low_activity_beat_and_energy_budget(low_activity_run):
     assert a["mode"] == 1.0, a
 
 
-#: the large beat at the time step where its whole-beat budget is resolved (docs §8b)
-BUDGET = Params(Sp=4.0, mu_a=5820.0, Nf=41, Nh=80, dt=5e-4, save_every=20, perturbation=0.1)
+#: the large beat with adaptive steps (docs §8.6, §8b)
+BUDGET = Params(Sp=4.0, mu_a=5820.0, Nf=61, Nh=80, dt=1e-3, tol=1e-4, save_every=20,
+                perturbation=0.1)
 BUDGET_T_END = 14.0
 
 
 def test_energy_budget_closes_over_whole_beats_of_the_large_beat():
     """Eq. (eq:budget) over whole beats of the Sp = 4, mu_a = 5820 run: residual < 1 %.
 
-    With the energy terms the scheme conserves (docs/model.md §8b) the instantaneous
-    identity is exact in space; what is left is the time-stepping error, steep in dt
-    because the motors switch fast during the beat. Measured (Nf = 41, Nh = 80,
-    whole beats after t ~ 6), energy_residual / energy_closure: dt = 2e-3 3.4 % / 3.4 %,
-    1e-3 1.9 % / 2.1 %, 5e-4 0.43 % / 0.62 % (before the fix of the energy terms 6.1 %
-    at 2e-3); local drag 2.0, 0.02, 0.5 % at dt = 1e-3, 5e-4, 2.5e-4.
+    W_a, W_d are the works the run accumulates step by step (docs/model.md §8b), so
+    the saved samples' quadrature does not enter; the instantaneous identity of the
+    scheme is exact in space (P_N), what remains is the O(ds^2) gap between P_N and
+    the power on the fluid P_d (0.52 % at Nf = 61, 1.11 % at Nf = 41, measured) and
+    the time-stepping error, which the motors' fast switching makes large at fixed
+    steps (time part 1.17 % at dt = 1e-3, Nf = 61) and the adaptive steps of
+    tol = 1e-4 make small (0.07 %). Measured here: residual 0.66 %, closure 0.70 %
+    (and at the defaults Nf = 101, Nh = 320, tol = 4e-4: 0.76 % / 0.78 %).
     """
     a = sperm.analyze(sperm.simulate(BUDGET, BUDGET_T_END, progress=False))
     assert a["n_beats"] >= 2, a

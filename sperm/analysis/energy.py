@@ -63,7 +63,8 @@ def window_integral(t, y, t0: float, t1: float) -> float:
     return float(np.sum(0.5 * (yy[1:] + yy[:-1]) * np.diff(tt)))
 
 
-def energy_budget(t, bending_energy, active_power, dissipation, beat_edges) -> EnergyBudget:
+def energy_budget(t, bending_energy, active_power, dissipation, beat_edges,
+                  active_work=None, dissipated_work=None) -> EnergyBudget:
     """W_a, W_d per beat and the residuals of Eq. (eq:budget) over the whole beats.
 
     Parameters
@@ -71,17 +72,34 @@ def energy_budget(t, bending_energy, active_power, dissipation, beat_edges) -> E
     t : (n,) array of sample times
     bending_energy, active_power, dissipation : (n,) arrays, E, P_a, P_d (run units)
     beat_edges : (m + 1,) array, the edges of m >= 1 whole beats (Periodicity.beat_edges)
+    active_work, dissipated_work : optional (n,) arrays, int_0^t P_a dt and int_0^t P_d dt
+        accumulated over every time step by the run (docs/model.md §8b). Given both,
+        the window's ends are moved to the nearest samples and W_a, W_d, Delta E are
+        differences of samples: the budget is then free of the quadrature error of
+        the saved samples, which cannot resolve the motors' fast switching (the
+        powers change within 1e-5..1e-3 tau0 in the large beat). Otherwise the
+        powers are integrated by :func:`window_integral` over the samples.
     """
     edges = np.asarray(beat_edges, dtype=np.float64)
     if edges.ndim != 1 or edges.size < 2:
         raise ValueError("beat_edges must hold the edges of at least one beat")
     t0, t1 = float(edges[0]), float(edges[-1])
     n_beats = edges.size - 1
-    w_a = window_integral(t, active_power, t0, t1)
-    w_d = window_integral(t, dissipation, t0, t1)
     e = np.asarray(bending_energy, dtype=np.float64)
     t = np.asarray(t, dtype=np.float64)
-    d_e = float(np.interp(t1, t, e) - np.interp(t0, t, e))
+    if (active_work is None) != (dissipated_work is None):
+        raise ValueError("give both active_work and dissipated_work, or neither")
+    if active_work is not None:
+        i0, i1 = (int(np.argmin(np.abs(t - te))) for te in (t0, t1))
+        if i1 <= i0:
+            raise ValueError(f"the window [{t0}, {t1}] holds no two samples")
+        w_a = float(active_work[i1] - active_work[i0])
+        w_d = float(dissipated_work[i1] - dissipated_work[i0])
+        d_e = float(e[i1] - e[i0])
+    else:
+        w_a = window_integral(t, active_power, t0, t1)
+        w_d = window_integral(t, dissipation, t0, t1)
+        d_e = float(np.interp(t1, t, e) - np.interp(t0, t, e))
     residual = (w_a - w_d) / w_a if w_a != 0 else math.nan
     closure = (w_a - w_d - d_e) / w_a if w_a != 0 else math.nan
     return EnergyBudget(

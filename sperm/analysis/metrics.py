@@ -186,8 +186,15 @@ def analyze_run(
     wave = travelling_wave(t, kappa, s, beat.period, edges[0], edges[-1])
     inside = (t >= edges[0]) & (t <= edges[-1])
     pca = curvature_pca(kappa[inside], arrays["s_weight"])
+    works = {}
+    if all(v in ds.variables for v in ("active_work", "dissipated_work")):
+        works = {v: np.asarray(ds[v].values, dtype=np.float64)
+                 for v in ("active_work", "dissipated_work")}
+        if not all(np.all(np.isfinite(w)) for w in works.values()):
+            works = {}
     energy = energy_budget(
-        t, arrays["bending_energy"], arrays["active_power"], arrays["dissipation"], edges
+        t, arrays["bending_energy"], arrays["active_power"], arrays["dissipation"], edges,
+        **works,
     )
     return RunAnalysis(beat, float(tau0), head, wave, pca, energy, head_drag)
 

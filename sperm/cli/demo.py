@@ -36,11 +36,11 @@ def add_parser(subparsers) -> None:
                         "period 3.8 after the transient)")
     p.add_argument("--nf", type=int, default=61, help="flagellum grid points (default 61)")
     p.add_argument("--nh", type=int, default=80, help="head boundary elements (default 80)")
-    p.add_argument("--dt", type=float, default=5e-4,
-                   help="time step, tau0 (default 5e-4; 1e-3 blows up at Nf = 61)")
-    p.add_argument("--save-every", type=int, default=200,
-                   help="steps between saved records (default 200: every 0.1 tau0, about 38 "
-                        "frames per beat)")
+    p.add_argument("--dt", type=float, default=1e-3,
+                   help="largest time step of the adaptive steps, tau0 (default 1e-3)")
+    p.add_argument("--save-every", type=int, default=100,
+                   help="a record every save_every * dt (default 100: every 0.1 tau0, about "
+                        "38 frames per beat)")
     p.add_argument("--resolution", type=int, default=100,
                    help="grid points along each axis of the flow maps (default 100)")
     p.add_argument("--average-beats", type=int, default=2,

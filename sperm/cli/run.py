@@ -35,8 +35,9 @@ PARAM_OPTIONS = (
     ("--epsilon", "epsilon", "slenderness a / L, in (0, 0.1]"),
     ("--nf", "Nf", "flagellum grid points, >= 11"),
     ("--nh", "Nh", "head elements: 80, 320, 1280 or 5120"),
-    ("--dt", "dt", "time step (tau0), in (0, 0.1]"),
-    ("--save-every", "save_every", "steps between saved records, >= 1"),
+    ("--dt", "dt", "time step, or largest step when --tol > 0 (tau0), in (0, 0.1]"),
+    ("--tol", "tol", "local error tolerance of the adaptive steps, in [0, 0.1]; 0: fixed dt"),
+    ("--save-every", "save_every", "a record every save_every * dt of time, >= 1"),
     ("--seed", "seed", "seed of the initial perturbation, >= 0"),
     ("--perturbation", "perturbation", "amplitude of the initial perturbation, >= 0"),
 )
