@@ -44,7 +44,7 @@ RUN_ERRORS = (ValueError, ArithmeticError, RuntimeError)
 def is_complete(params: Params, t_last: float | None, t_end: float) -> bool:
     """True if no further record would be saved before ``t_end`` (docs/model.md §12.3).
 
-    Records are saved every params.save_every steps of params.dt; a run whose
+    Records are saved every params.save_every * params.dt of time; a run whose
     last record is at ``t_last`` is complete when the next one would lie past
     t_end.
     """
