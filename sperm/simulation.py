@@ -188,9 +188,10 @@ class Simulation:
         return np.zeros((sw.nf, 3))
 
     def _restore(self, checkpoint: dict[str, Any]):
-        """(history, step sizes, next step, step count, time) of a checkpoint()."""
+        """(history, step sizes, controller, step count, time) of a checkpoint()."""
         p = self.params
-        for key in ("step", "scheme", "state", "disturbance", "work"):
+        for key in ("step", "time", "scheme", "state", "disturbance", "step_sizes",
+                    "controller", "work"):
             if key not in checkpoint:
                 raise ValueError(f"checkpoint lacks {key!r}; it holds {sorted(checkpoint)}")
         if str(checkpoint["scheme"]) != p.scheme:
@@ -207,16 +208,15 @@ class Simulation:
             )
         step = int(checkpoint["step"])
         n_sizes = state.shape[0] - 1
-        sizes = np.asarray(checkpoint.get("step_sizes", np.full(n_sizes, p.dt)), dtype=np.float64)
+        sizes = np.asarray(checkpoint["step_sizes"], dtype=np.float64)
         if sizes.shape != (n_sizes,):
             raise ValueError(f"checkpoint step_sizes {sizes.shape} do not fit its {state.shape[0]} "
                              f"levels")
-        time = float(checkpoint.get("time", step * p.dt))
-        controller = np.asarray(checkpoint.get("controller", [np.nan, np.nan]), dtype=np.float64)
+        controller = np.asarray(checkpoint["controller"], dtype=np.float64)
         if controller.shape != (2,):
             raise ValueError(f"checkpoint controller {controller.shape} must hold 2 values")
-        controller = [None if np.isnan(c) else float(c) for c in controller]
-        return list(zip(state, lag, strict=True)), list(sizes), controller, step, time
+        history = list(zip(state, lag, strict=True))
+        return history, list(sizes), [float(c) for c in controller], step, float(checkpoint["time"])
 
     @classmethod
     def from_checkpoint(cls, params: Params, checkpoint: dict[str, Any], **kw) -> Simulation:
@@ -380,8 +380,7 @@ class Simulation:
         """One step towards ``target`` (landing on it exactly); returns the step size."""
         st = self.stepper
         remaining = target - self.time
-        want = min(st.dt, st.next_step) if st.tol > 0.0 else st.dt
-        n_left = max(math.ceil(remaining / want - 1e-6), 1)
+        n_left = max(math.ceil(remaining / st.proposal - 1e-6), 1)
         try:
             h = st.advance(remaining / n_left)
         except (FloatingPointError, ValueError, np.linalg.LinAlgError, StepSizeError) as err:

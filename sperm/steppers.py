@@ -232,6 +232,12 @@ class Stepper:
         """The newest lagged quantity."""
         return self.history[-1][1]
 
+    @property
+    def proposal(self) -> float:
+        """The step :meth:`advance` tries next when h_max allows: dt, or
+        min(dt, next_step) when adaptive."""
+        return min(self.dt, self.next_step) if self.tol > 0.0 else self.dt
+
     def _attempt(self, h: float):
         """A step of size h from the history: (y_new, lag_new, gamma, order used).
 
@@ -287,13 +293,11 @@ class Stepper:
         growth right after a rejection. With tol = 0 this is :meth:`step` of
         min(h_max, dt). Raises StepSizeError below H_MIN_FRACTION dt.
         """
-        if self.tol == 0.0:
-            h = min(float(h_max), self.dt)
-            y_new, lag_new, _, _ = self._attempt(h)
-            self._accept(h, y_new, lag_new)
-            return h
-        proposal = min(self.dt, self.next_step)
+        proposal = self.proposal
         h = min(float(h_max), proposal)
+        if self.tol == 0.0:
+            self.step(h)
+            return h
         clipped = h < proposal  # shortened to land on h_max
         rejected = False
         while True:

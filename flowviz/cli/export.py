@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import argparse
 
-from flowviz.cli.movie import add_grid_options, selection, time_window
+from flowviz.cli._args import time_window
+from flowviz.cli.movie import add_grid_options, selection
 
 
 def add_parser(subparsers) -> None:

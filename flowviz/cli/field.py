@@ -15,6 +15,7 @@ from datetime import UTC, datetime
 import numpy as np
 
 from flowviz import __version__
+from flowviz.cli._args import add_selection_options, time_window
 
 QUANTITY_CHOICES = ("velocity", "vorticity")
 
@@ -33,15 +34,7 @@ def add_parser(subparsers) -> None:
                         "time plus 0.25 L)")
     p.add_argument("--resolution", type=int, nargs="+", default=[200], metavar="N",
                    help="grid points along each in-plane axis: N or N1 N2 (default 200)")
-    p.add_argument("--plane", choices=("xy", "xz", "yz"), default="xy",
-                   help="grid plane (default xy, the plane of the beat)")
-    p.add_argument("--offset", type=float, default=0.0,
-                   help="value of the coordinate normal to the plane (default 0)")
-    p.add_argument("--frame", choices=("lab", "body"), default="lab",
-                   help="lab frame or co-moving frame of the cell (default lab)")
-    p.add_argument("--time", type=float, nargs=2, metavar=("T0", "T1"),
-                   help="saved times in [T0, T1] only (units of tau0; default all)")
-    p.add_argument("--stride", type=int, default=1, help="every STRIDE-th selected time")
+    add_selection_options(p)
     p.add_argument("--precision", choices=("single", "double"), default="single",
                    help="kernel arithmetic and stored type (default single)")
     p.add_argument("--quantities", nargs="+", choices=QUANTITY_CHOICES,
@@ -116,8 +109,7 @@ def run(args: argparse.Namespace) -> int:
     if os.path.exists(out_path) and not args.overwrite:
         raise FileExistsError(f"{out_path} exists; pass --overwrite to replace it")
     ds = open_run(args.run)
-    window = None if args.time is None else slice(*args.time)
-    idx = select_times(ds, window, stride=args.stride)
+    idx = select_times(ds, time_window(args), stride=args.stride)
     frame = comoving_frame(ds) if args.frame == "body" else args.frame
     grid = _grid(ds.isel(time=idx), args, frame if args.frame == "body" else None)
     targets = Targets(ds, grid, frame)

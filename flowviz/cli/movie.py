@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 
+from flowviz.cli._args import add_selection_options, time_window
+
 
 def add_grid_options(p: argparse.ArgumentParser, what: str) -> None:
     """The grid and time-selection options shared by ``flowviz movie`` and ``flowviz export``."""
@@ -18,15 +20,7 @@ def add_grid_options(p: argparse.ArgumentParser, what: str) -> None:
                         "the cell over the selected times plus 0.4 L)")
     p.add_argument("--resolution", type=int, default=160, metavar="N",
                    help="grid points along the longer side of the box (default 160)")
-    p.add_argument("--plane", choices=("xy", "xz", "yz"), default="xy",
-                   help="grid plane (default xy, the plane of the beat)")
-    p.add_argument("--offset", type=float, default=0.0,
-                   help="value of the coordinate normal to the plane (default 0)")
-    p.add_argument("--frame", choices=("lab", "body"), default="lab",
-                   help="lab frame or the cell's co-moving frame (default lab)")
-    p.add_argument("--time", type=float, nargs=2, metavar=("T0", "T1"),
-                   help="saved times in [T0, T1] only (units of tau0; default all)")
-    p.add_argument("--stride", type=int, default=1, help="every STRIDE-th selected time")
+    add_selection_options(p)
 
 
 def selection(ds, args):
@@ -51,11 +45,6 @@ def selection(ds, args):
         grid = movie_grid(ds, indices, args.frame, args.plane, args.resolution, comoving,
                           offset=args.offset)
     return indices, comoving, grid
-
-
-def time_window(args: argparse.Namespace):
-    """The ``time`` argument of flowviz.fields.select_times from --time."""
-    return None if args.time is None else slice(*args.time)
 
 
 def add_parser(subparsers) -> None:
