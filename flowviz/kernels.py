@@ -20,7 +20,9 @@ numba threads; the serial kernels (``parallel=False``) are for the small sums in
 the time step. The segmented sums (stokeslet_sum_segments,
 stokeslet_gradient_sum_segments) run the same per-target sums, each target over its
 own segment of the sources (packed segment by segment), so that many small near-field
-sums are one kernel call.
+sums are one kernel call; block_sum and block_gradient are the same per-target sums for
+loops that build every target's own sources in cache (flowviz.quadrature,
+flowviz.sources).
 """
 
 from __future__ import annotations
@@ -30,7 +32,13 @@ from numba import config, float32, float64, njit, prange, types
 from numba.extending import intrinsic
 
 __all__ = [
+    "PAD",
+    "block_gradient",
+    "block_into",
+    "block_sum",
     "check_points",
+    "finish_block",
+    "kernel_frame",
     "stokeslet_gradient_sum",
     "stokeslet_gradient_sum_segments",
     "stokeslet_matrix",
@@ -51,7 +59,7 @@ _EXTENT_MAX = 2.0**50
 """Coordinates larger than this are scaled by a power of two (exactly) before the
 double-precision kernels run, so that |r|^2 < 1e36 stays within float32 range."""
 
-_PAD = {"double": 16, "single": 32}
+PAD = {"double": 16, "single": 32}
 """The sources are padded to a multiple of this: the lanes of one iteration of the
 vectorised loop (unrolled twice: 2 x 8 doubles, 2 x 16 floats in 512-bit vectors)."""
 
@@ -388,6 +396,78 @@ def _store_gradient(out, i, g):
     out[i, 2, 1] = -w12 - s12
 
 
+@njit(cache=True, error_model="numpy")
+def finish_block(block, n, centre, scale):
+    """Make block (6, n') of sources in its first n columns a block for block_sum:
+    the padding columns n: get the first point with zero force (they add exactly zero),
+    and the coordinates become the kernels' (y - centre) scale (see _prepare)."""
+    for r in range(n, block.shape[1]):
+        for a in range(3):
+            block[a, r] = block[a, 0]
+            block[3 + a, r] = 0.0
+    if scale != 1.0 or centre[0] != 0.0 or centre[1] != 0.0 or centre[2] != 0.0:
+        for r in range(block.shape[1]):
+            for a in range(3):
+                block[a, r] = (block[a, r] - centre[a]) * scale
+
+
+@njit(cache=True, error_model="numpy")
+def block_sum(out, j, t, s, single):
+    """out[j] = sum_k G(t - y_k) f_k over one block of sources s (6, n') at one target
+    t (3,): the per-target sum of stokeslet_sum, in double precision or (``single``)
+    in float32 with the exact double fallback. s holds the rows (y_x, y_y, y_z, f_x,
+    f_y, f_z) and t the target in the kernels' coordinates ((x - centre) scale, see
+    _prepare), n' a multiple of PAD[precision] (sources of zero force as padding).
+    For loops that build every target's own sources in cache (flowviz.quadrature,
+    flowviz.sources), instead of storing them for stokeslet_sum_segments."""
+    if single:
+        u0, u1, u2, bad = _target_sum_f32(float32(t[0]), float32(t[1]), float32(t[2]),
+                                          s.astype(np.float32))
+        if bad:
+            u0, u1, u2 = _target_sum_exact(t[0], t[1], t[2], s)
+        out[j, 0], out[j, 1], out[j, 2] = u0, u1, u2
+    else:
+        out[j, 0], out[j, 1], out[j, 2] = _target_sum_f64(t[0], t[1], t[2], s)
+
+
+@njit(cache=True, error_model="numpy")
+def block_gradient(out, j, t, s, single):
+    """out[j] = the velocity gradient of block_sum's sum (3, 3), [a, b] = du_a/dx_b
+    (Eq. (2.3)); arguments as for block_sum."""
+    if single:
+        g, bad = _target_gradient_f32(float32(t[0]), float32(t[1]), float32(t[2]),
+                                      s.astype(np.float32))
+        if bad:
+            _store_gradient(out, j, _target_gradient_exact(t[0], t[1], t[2], s))
+        else:
+            _store_gradient(out, j, g)
+    else:
+        _store_gradient(out, j, _target_gradient_f64(t[0], t[1], t[2], s))
+
+
+@njit(cache=True, error_model="numpy")
+def block_into(gradient, velocity, grad, j, t, s, single):
+    """block_gradient into grad[j] if ``gradient``, else block_sum into velocity[j]:
+    the one store of the loops that build every target's sources (velocity (M, 3) or
+    grad (M, 3, 3); the other may be empty)."""
+    if gradient:
+        block_gradient(grad, j, t, s, single)
+    else:
+        block_sum(velocity, j, t, s, single)
+
+
+def kernel_frame(targets: np.ndarray, points_bound: np.ndarray, precision: str):
+    """(centre, scale) of the kernels' coordinates (x - centre) scale (see _prepare) for
+    the targets (M, 3) and sources inside the bounding box of ``points_bound`` (K, 3),
+    for block_sum and block_gradient. Sums in those coordinates are multiplied by
+    scale (velocity) or scale^2 (gradient) to give the sums in the original ones."""
+    x = check_points("targets", targets)
+    y = check_points("points_bound", points_bound)
+    if x.size == 0:
+        return np.zeros(3), 1.0
+    return _frame(x, float(np.abs(x).max()), y, float(np.abs(y).max()), precision)
+
+
 @njit(cache=True)
 def _pack_segments(y, f, offsets, pad, centre, scale):
     """Pack the sources y (N, 3), f (N, 3) segment by segment, in coordinates
@@ -519,7 +599,7 @@ def _prepare(targets, points, forces, precision, parallel):
     """Validate the arguments; return (t, s, t64, s64, scale) for the loops over targets.
 
     t (M, 3) holds the targets and s (6, N') the sources (y_x, y_y, y_z, f_x, f_y, f_z),
-    padded to N' (a multiple of _PAD) by sources of zero force, in the kernel's
+    padded to N' (a multiple of PAD) by sources of zero force, in the kernel's
     precision; t64 and s64 are the same in double precision (for the exact
     fallback). The coordinates are multiplied by scale = 2^-k (exact); since
     G(c r) = G(r)/c, u = scale u' and grad u = scale^2 grad' u'. In double precision
@@ -528,10 +608,10 @@ def _prepare(targets, points, forces, precision, parallel):
     so that their rounding to float32 is relative to the extent of the point set.
     """
     x, x_extent, y, y_extent, f = _validate(targets, points, forces, precision, parallel)
-    # Sources padded to a multiple of _PAD with zero forces at y_0 (they add exactly
+    # Sources padded to a multiple of PAD with zero forces at y_0 (they add exactly
     # zero), so that the vectorised loop has no scalar remainder.
     n = y.shape[0]
-    s64 = np.zeros((6, -(-n // _PAD[precision]) * _PAD[precision]))
+    s64 = np.zeros((6, -(-n // PAD[precision]) * PAD[precision]))
     s64[:3, :n] = y.T
     s64[3:, :n] = f.T
     if x.size == 0 or n == 0:
@@ -674,7 +754,7 @@ def _segments_sum(quantity, targets, points, forces, offsets, segment, precision
         return out
     centre, scale = _frame(x, x_extent, y, y_extent, precision)
     t64 = x if scale == 1.0 and precision == "double" else (x - centre) * scale
-    b64, packed = _pack_segments(y, f, off, _PAD[precision], centre, scale)
+    b64, packed = _pack_segments(y, f, off, PAD[precision], centre, scale)
     loop = _LOOPS[bool(parallel)][("segments " + quantity, precision)]
     if precision == "double":
         loop(t64, b64, packed, seg, out)

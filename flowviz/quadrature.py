@@ -40,8 +40,12 @@ import scipy.sparse
 from numba import njit, prange
 
 from flowviz.kernels import (
+    PAD,
     PRECISIONS,
+    block_into,
     check_points,
+    finish_block,
+    kernel_frame,
     stokeslet_gradient_sum,
     stokeslet_gradient_sum_segments,
     stokeslet_matrix,
@@ -268,11 +272,11 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
         for ip in range(n_sp):
             for i in range(n_ang):
                 s = s_lo + width_s * (ip + 0.5 * (s_nodes[i] + 1.0))
-                sinh_s = np.sinh(s)
+                # sinh and cosh from one exponential (the cheapest transcendental)
+                exp_s = np.exp(s)
+                sinh_s = 0.5 * (exp_s - 1.0 / exp_s)
                 v = v0 + (h_e / length) * sinh_s
-                # cosh = sqrt(1 + sinh^2): one transcendental per node, to round-off
-                dv = ((h_e / length) * np.sqrt(1.0 + sinh_s * sinh_s)
-                      * 0.5 * width_s * s_weights[i])
+                dv = (h_e / length) * (sinh_s + 1.0 / exp_s) * 0.5 * width_s * s_weights[i]
                 w0 = q0 + v * e0
                 w1 = q1 + v * e1
                 w2 = q2 + v * e2
@@ -293,10 +297,10 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
                     for j in range(n_rad):
                         if fill:
                             t = width_t * (jp + 0.5 * (t_nodes[j] + 1.0))
-                            sinh_t = np.sinh(t)
+                            exp_t = np.exp(t)
+                            sinh_t = 0.5 * (exp_t - 1.0 / exp_t)
                             u = ratio * sinh_t
-                            du_u = (ratio * u * np.sqrt(1.0 + sinh_t * sinh_t)
-                                    * 0.5 * width_t)
+                            du_u = ratio * u * (sinh_t + 1.0 / exp_t) * 0.5 * width_t
                             pts[k, 0] = p0 + u * w0
                             pts[k, 1] = p1 + u * w1
                             pts[k, 2] = p2 + u * w2
@@ -393,8 +397,7 @@ def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_R
 # -- single layer ------------------------------------------------------------------
 
 
-#: near targets per block of SingleLayer.evaluate (bounds the memory of their rules)
-_TARGET_CHUNK = 64
+_PAD_DOUBLE, _PAD_SINGLE = PAD["double"], PAD["single"]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -471,91 +474,111 @@ PARALLEL_MIN_TARGETS = 4096
 
 
 @njit(cache=True, error_model="numpy")
-def _correction_sources(pair_target, pair_element, polar, polar_offsets, on_surface, skip, f,
-                        regular_points, regular_weights, q, mid_points, mid_weights, q_mid,
-                        polar_points, polar_weights):
-    """Points and point forces of the near-pair corrections of SingleLayer.evaluate.
+def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners,
+                    regular_points, regular_weights, mid_points, mid_weights, s_nodes, s_weights,
+                    t_nodes, t_weights, centre, scale, pad):
+    """The near-pair correction sources of target x[i] (its pairs lo:hi) for
+    SingleLayer.evaluate, as one (6, n') array in the layout of flowviz.kernels
+    (rows y_x, y_y, y_z, f_x, f_y, f_z; coordinates (y - centre) scale; n' the
+    multiple of ``pad`` above n, padded with sources of zero force).
 
-    Pairs are sorted by target. Per pair, unless ``skip`` (corrected element by
-    element instead): its rule, MID_RULE or (``polar``) the polar-sinh points
-    polar_offsets[k]:polar_offsets[k + 1] of the k-th polar pair, with forces
-    +w f_e; then, unless the target is ``on_surface``, its regular rule with
-    -w f_e. A target on the surface also gets the regular rules of all its far
-    elements (+w f_e). Returns (points (K, 3), forces (K, 3), targets (T,),
-    offsets (T + 1,)): target targets[j] owns rows offsets[j]:offsets[j + 1].
-    Two passes: count, then fill.
+    Per pair with element e, unless ``skip`` (corrected element by element
+    instead): its rule, the polar-sinh rule (``polar``) or MID_RULE, with forces
+    +w f_e; then, unless the target is on the surface (``surface``), its regular
+    rule with -w f_e. A target on the surface also gets the regular rules of all
+    its far elements (+w f_e). Two passes: count, then fill.
     """
     nh = f.shape[0]
-    n_pairs = pair_target.shape[0]
-    near = np.full(nh, -1, np.int64)  # near[e] = the last target for which e was near
-    n_targets = 0
-    for m in range(n_pairs):
-        if m == 0 or pair_target[m] != pair_target[m - 1]:
-            n_targets += 1
-    targets = np.empty(n_targets, np.int64)
-    offsets = np.zeros(n_targets + 1, np.int64)
-    total = 0
-    points = np.empty((0, 3))
-    forces = np.empty((0, 3))
-    for fill in range(2):
-        if fill:
-            points = np.empty((total, 3))
-            forces = np.empty((total, 3))
-        k = 0
-        j = -1
-        n_polar = 0
-        m = 0
-        while m < n_pairs:
-            i = pair_target[m]
-            j += 1
-            targets[j] = i
-            offsets[j] = k
-            end = m
-            while end < n_pairs and pair_target[end] == i:
-                end += 1
-            for mm in range(m, end):
-                e = pair_element[mm]
-                near[e] = i
-                if skip[mm]:
-                    continue
-                if polar[mm]:
-                    lo, hi = polar_offsets[n_polar], polar_offsets[n_polar + 1]
-                    n_polar += 1
-                    for r in range(lo, hi):
-                        if fill:
-                            for a in range(3):
-                                points[k, a] = polar_points[r, a]
-                                forces[k, a] = polar_weights[r] * f[e, a]
-                        k += 1
-                else:
-                    for r in range(e * q_mid, (e + 1) * q_mid):
-                        if fill:
-                            for a in range(3):
-                                points[k, a] = mid_points[r, a]
-                                forces[k, a] = mid_weights[r] * f[e, a]
-                        k += 1
-                if not on_surface[i]:
-                    for r in range(e * q, (e + 1) * q):
-                        if fill:
-                            for a in range(3):
-                                points[k, a] = regular_points[r, a]
-                                forces[k, a] = -regular_weights[r] * f[e, a]
-                        k += 1
-            if on_surface[i]:
-                for e in range(nh):
-                    if near[e] == i:
-                        continue
-                    for r in range(e * q, (e + 1) * q):
-                        if fill:
-                            for a in range(3):
-                                points[k, a] = regular_points[r, a]
-                                forces[k, a] = regular_weights[r] * f[e, a]
-                        k += 1
-            m = end
-        offsets[n_targets] = k
-        total = k
-        near[:] = -1
-    return points, forces, targets, offsets
+    q = regular_weights.shape[0] // nh
+    q_mid = mid_weights.shape[0] // nh
+    xi = x[i]
+    no_points = np.empty((0, 3))
+    no_weights = np.empty(0)
+    n = 0
+    for m in range(lo, hi):
+        e = pair_element[m]
+        if skip[m]:
+            continue
+        if polar[m]:
+            n = _target_rule_core(xi, corners[e, 0], corners[e, 1], corners[e, 2], s_nodes,
+                                  s_weights, t_nodes, t_weights, PANEL, no_points, no_weights,
+                                  n, False)
+        else:
+            n += q_mid
+        if not surface:
+            n += q
+    if surface:
+        n += (nh - (hi - lo)) * q
+    width = -(-n // pad) * pad
+    s = np.zeros((6, width))
+    points = s[:3].T
+    weights = np.empty(width)
+    k = 0
+    for m in range(lo, hi):
+        e = pair_element[m]
+        first = k
+        if skip[m]:
+            continue
+        if polar[m]:
+            k = _target_rule_core(xi, corners[e, 0], corners[e, 1], corners[e, 2], s_nodes,
+                                  s_weights, t_nodes, t_weights, PANEL, points, weights, k, True)
+        else:
+            for r in range(e * q_mid, (e + 1) * q_mid):
+                for a in range(3):
+                    points[k, a] = mid_points[r, a]
+                weights[k] = mid_weights[r]
+                k += 1
+        if not surface:
+            for r in range(e * q, (e + 1) * q):
+                for a in range(3):
+                    points[k, a] = regular_points[r, a]
+                weights[k] = -regular_weights[r]
+                k += 1
+        for r in range(first, k):
+            for a in range(3):
+                s[3 + a, r] = weights[r] * f[e, a]
+    if surface:
+        near = np.zeros(nh, np.bool_)
+        for m in range(lo, hi):
+            near[pair_element[m]] = True
+        for e in range(nh):
+            if near[e]:
+                continue
+            for r in range(e * q, (e + 1) * q):
+                for a in range(3):
+                    points[k, a] = regular_points[r, a]
+                    s[3 + a, k] = regular_weights[r] * f[e, a]
+                k += 1
+    finish_block(s, k, centre, scale)
+    return s
+
+
+def _correction_loop(target_range):
+    """The loop of SingleLayer.evaluate's near-pair corrections over near targets,
+    compiled with ``target_range`` = range (serial) or prange (numba threads): target
+    j = targets[j] with pairs starts[j]:starts[j + 1] sums over its _target_sources,
+    its velocity into velocity[j] (flowviz.kernels.block_sum) or, with ``gradient``,
+    its gradient into grad[j] (block_gradient); t holds the targets in the kernels'
+    coordinates (x - centre) scale, the sums are in those coordinates (``single``:
+    float32 arithmetic)."""
+
+    def corrections(single, x, t, targets, starts, pair_element, polar, skip, on_surface, f,
+                    corners, regular_points, regular_weights, mid_points, mid_weights, s_nodes,
+                    s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad):
+        pad = _PAD_SINGLE if single else _PAD_DOUBLE
+        for j in target_range(targets.shape[0]):
+            i = targets[j]
+            s = _target_sources(i, starts[j], starts[j + 1], x, pair_element, polar, skip,
+                                on_surface[i], f, corners, regular_points, regular_weights,
+                                mid_points, mid_weights, s_nodes, s_weights, t_nodes, t_weights,
+                                centre, scale, pad)
+            block_into(gradient, velocity, grad, j, t[j], s, single)
+
+    return njit(cache=True, error_model="numpy", parallel=target_range is prange)(corrections)
+
+
+_CORRECTIONS = {False: _correction_loop(range), True: _correction_loop(prange)}
+"""_CORRECTIONS[parallel]: the compiled near-pair correction loop."""
 
 
 class SingleLayer:
@@ -680,10 +703,10 @@ class SingleLayer:
         (one kernel call, ``parallel`` and ``precision`` as in flowviz.kernels);
         then for every near pair (D < NEAR_FACTOR h) its rule (MID_RULE, or the
         polar-sinh rule for D < POLAR_FACTOR h) minus its regular rule, each near
-        target summing over its own sources (one segmented kernel call,
-        flowviz.kernels.stokeslet_sum_segments, per block of near targets);
-        MID_RULE pairs go element by element instead (every pair summing over its
-        element's shared correction sources, one segmented call) when fewer
+        target's sources built and summed in cache (_target_sources, one loop over
+        the near targets, _CORRECTIONS); MID_RULE pairs go element by element
+        instead (every pair summing over its element's shared correction sources,
+        one segmented call, flowviz.kernels.stokeslet_sum_segments) when fewer
         elements than targets have them (many targets, as on flowviz grids). A
         target within ON_SURFACE times the
         shortest edge of a regular quadrature point (on the surface), where the
@@ -724,12 +747,8 @@ class SingleLayer:
                                       segments_kernel, out)
         else:
             by_element[:] = False
-        near = np.flatnonzero(np.r_[True, pair_target[1:] != pair_target[:-1], True])
-        for block in range(0, near.size - 1, _TARGET_CHUNK):
-            lo, hi = near[block], near[min(block + _TARGET_CHUNK, near.size - 1)]
-            self._add_corrections(x, f, pair_target[lo:hi], pair_element[lo:hi], ratio[lo:hi],
-                                  on_surface, by_element[lo:hi], segments_kernel,
-                                  bool(parallel), out)
+        self._add_corrections(x, f, pair_target, pair_element, ratio < POLAR_FACTOR, on_surface,
+                              by_element, gradient, precision, bool(parallel), out)
         return out
 
     def __call__(self, targets, tractions, parallel: bool = True) -> np.ndarray:
@@ -763,23 +782,26 @@ class SingleLayer:
                             segment=pair_element)
         np.add.at(out, pair_target, u)
 
-    def _add_corrections(self, x, f, pair_target, pair_element, ratio, on_surface, skip,
-                         segments_kernel, parallel, out) -> None:
-        """Add the near-pair corrections of `evaluate` for one block of near targets
-        (their sources from _correction_sources; pairs ``skip`` are corrected by
-        _add_mid_corrections): one segmented kernel call, each target summing over
-        its own sources."""
-        polar = ratio < POLAR_FACTOR
-        polar_points, polar_weights, polar_offsets = _rules(
-            x, self._corners, pair_target[polar], pair_element[polar], N_ANGULAR, N_RADIAL,
-            parallel,
-        )
-        points, forces, targets, offsets = _correction_sources(
-            pair_target, pair_element, polar, polar_offsets, on_surface, skip, f, self.points,
-            self.weights, self._q, self._mid_points, self._mid_weights, self._q_mid,
-            polar_points, polar_weights,
-        )
-        out[targets] += segments_kernel(x[targets], points, forces, offsets)
+    def _add_corrections(self, x, f, pair_target, pair_element, polar, on_surface, skip,
+                         gradient, precision, parallel, out) -> None:
+        """Add the near-pair corrections of `evaluate`: each near target sums over its
+        own correction sources (_target_sources, generated and summed target by target
+        in one loop, _CORRECTIONS, so that no rule is stored); pairs ``skip`` are
+        corrected by _add_mid_corrections."""
+        starts = np.flatnonzero(np.r_[True, pair_target[1:] != pair_target[:-1], True])
+        targets = pair_target[starts[:-1]]
+        centre, scale = kernel_frame(x[targets], self.vertices, precision)
+        t = (x[targets] - centre) * scale
+        s_nodes, s_weights = _gauss(N_ANGULAR)
+        t_nodes, t_weights = _gauss(N_RADIAL)
+        velocity = np.empty((0 if gradient else targets.size, 3))
+        grad = np.empty((targets.size if gradient else 0, 3, 3))
+        _CORRECTIONS[parallel](
+            precision == "single", x, t, targets, starts, pair_element, polar, skip, on_surface,
+            f, self._corners, self.points, self.weights, self._mid_points, self._mid_weights,
+            s_nodes, s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad)
+        corr = grad if gradient else velocity
+        out[targets] += corr if scale == 1.0 else scale ** (2 if gradient else 1) * corr
 
 
 def _pair_blocks(targets, pair_target, pts, wts, offsets) -> np.ndarray:

@@ -52,11 +52,13 @@ from scipy.interpolate import CubicSpline
 
 from flowviz.grids import rotation_z
 from flowviz.kernels import (
+    PAD,
+    block_into,
     check_points,
+    finish_block,
+    kernel_frame,
     stokeslet_gradient_sum,
-    stokeslet_gradient_sum_segments,
     stokeslet_sum,
-    stokeslet_sum_segments,
 )
 from flowviz.quadrature import NEAR_FACTOR, SingleLayer
 
@@ -85,6 +87,7 @@ INSIDE_TOL = 1e-9
 _PARALLEL_PAIRS = 1_000_000
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(GAUSS_POINTS)
+_PAD_DOUBLE, _PAD_SINGLE = PAD["double"], PAD["single"]
 
 
 @dataclass(frozen=True)
@@ -367,61 +370,95 @@ def _level(p, nodes, h, k, cap):
     return math.ceil(math.log2(min(ratio, cap))) if ratio > 1.0 else 0
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def _refined_pairs(targets, nodes, h, centres, radii, max_level):
-    """The (target, panel) pairs of refinement level l > 0 (_level), sorted by target:
-    (rows, panels, levels). A block of segments (_polyline_balls) whose ball is at
-    least 2 max(h) from the target holds no such panel and is skipped. Two passes
-    over the targets (numba threads): count, then fill."""
-    cap = 2.0**max_level
-    reach = 2.0 * h.max()
+@njit(cache=True, error_model="numpy")
+def _panel_points(coeffs, s, k, level, sign, block, col):
+    """Write the GAUSS_POINTS 2^level points of flagellum panel k's rule at ``level`` (its
+    2^level equal sub-panels, Gauss-Legendre points on each) into block[:, col:]:
+    rows x_f(s) and sign w f_f(s), from the cubic-spline coefficients (n_panels, 4, 6)
+    of (x_f, f_f) on [s_k, s_k+1] (value sum_m coeffs[k, m] (s - s_k)^(3 - m)).
+    Returns the column after the last point."""
+    n_sub = 1 << level
+    width = (s[k + 1] - s[k]) / n_sub
+    for sub in range(n_sub):
+        for g in range(GAUSS_POINTS):
+            tau = width * (sub + 0.5 * (_GL_NODES[g] + 1.0))
+            weight = sign * 0.5 * width * _GL_WEIGHTS[g]
+            for c in range(6):
+                value = ((coeffs[k, 0, c] * tau + coeffs[k, 1, c]) * tau
+                         + coeffs[k, 2, c]) * tau + coeffs[k, 3, c]
+                block[c, col] = value if c < 3 else weight * value
+            col += 1
+    return col
+
+
+@njit(cache=True, error_model="numpy")
+def _base_rule(coeffs, s):
+    """The level-0 rule of all panels, (6, GAUSS_POINTS n_panels): panel k in columns
+    k GAUSS_POINTS .. (k + 1) GAUSS_POINTS - 1 (_panel_points)."""
+    n_panels = s.shape[0] - 1
+    block = np.empty((6, GAUSS_POINTS * n_panels))
+    col = 0
+    for k in range(n_panels):
+        col = _panel_points(coeffs, s, k, 0, 1.0, block, col)
+    return block
+
+
+@njit(cache=True, error_model="numpy")
+def _line_sources(p, nodes, s, h, coeffs, centres, radii, cap, base, centre, scale, pad):
+    """The refinement sources of target p (3,) near the centreline, as one (6, n') array
+    in the layout of flowviz.kernels (coordinates (y - centre) scale, n' a multiple of
+    ``pad``, zero-force padding): for every panel of level l > 0 (_level), its rule at
+    level l (_panel_points) and its level-0 rule (columns of ``base``) with negated
+    forces. A block of segments (_polyline_balls) whose ball is at least 2 max(h) from
+    p holds no such panel and is skipped. Two passes: count, then fill."""
     n_segments = nodes.shape[0] - 1
-    m = targets.shape[0]
-    count = np.zeros(m + 1, np.int64)
-    rows = np.empty(0, np.int64)
-    panels = np.empty(0, np.int64)
-    levels = np.empty(0, np.int64)
-    for fill in range(2):
-        start = np.cumsum(count)
-        if fill:
-            rows = np.empty(start[m], np.int64)
-            panels = np.empty(start[m], np.int64)
-            levels = np.empty(start[m], np.int64)
-        for i in prange(m):
-            p = _row(targets, i)
-            n = start[i]
-            for b in range(centres.shape[0]):
-                c = _sub(p, _row(centres, b))
-                if math.sqrt(_dot(c, c)) - radii[b] >= reach:
-                    continue
-                for k in range(b * _BLOCK, min(n_segments, (b + 1) * _BLOCK)):
-                    level = _level(p, nodes, h, k, cap)
-                    if level > 0:
-                        if fill:
-                            rows[n] = i
-                            panels[n] = k
-                            levels[n] = level
-                        n += 1
-            if not fill:
-                count[i + 1] = n
-    return rows, panels, levels
+    reach = 2.0 * h.max()
+    levels = np.zeros(n_segments, np.int64)
+    n = 0
+    for b in range(centres.shape[0]):
+        c = _sub(p, _row(centres, b))
+        if math.sqrt(_dot(c, c)) - radii[b] >= reach:
+            continue
+        for k in range(b * _BLOCK, min(n_segments, (b + 1) * _BLOCK)):
+            levels[k] = _level(p, nodes, h, k, cap)
+            if levels[k] > 0:
+                n += GAUSS_POINTS * ((1 << levels[k]) + 1)
+    width = -(-n // pad) * pad
+    block = np.zeros((6, width))
+    col = 0
+    for k in range(n_segments):
+        if levels[k] == 0:
+            continue
+        col = _panel_points(coeffs, s, k, levels[k], 1.0, block, col)
+        for g in range(k * GAUSS_POINTS, (k + 1) * GAUSS_POINTS):
+            for c in range(6):
+                block[c, col] = base[c, g] if c < 3 else -base[c, g]
+            col += 1
+    finish_block(block, col, centre, scale)
+    return block
 
 
-def _panel_rule(lo, hi, level: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Legendre points and weights on [lo, hi] cut into 2^level sub-panels.
+def _line_loop(target_range):
+    """The loop of the refined line rule over targets near the centreline, compiled with
+    ``target_range`` = range (serial) or prange (numba threads): target x[i] sums over
+    its _line_sources, its velocity into velocity[i] (flowviz.kernels.block_sum) or,
+    with ``gradient``, its gradient into grad[i] (block_gradient); t holds the targets
+    in the kernels' coordinates (x - centre) scale, the sums are in those coordinates
+    (``single``: float32 arithmetic)."""
 
-    lo and hi may be arrays of panels (points ordered panel by panel).
-    """
-    n = 1 << level
-    frac = np.linspace(0.0, 1.0, n + 1)
-    lo = np.atleast_1d(lo)
-    hi = np.atleast_1d(hi)
-    edges = lo[:, None] + (hi - lo)[:, None] * frac[None, :]
-    half = 0.5 * (edges[:, 1:] - edges[:, :-1])
-    mid = 0.5 * (edges[:, 1:] + edges[:, :-1])
-    s = (mid[..., None] + half[..., None] * _GL_NODES).reshape(-1)
-    w = (half[..., None] * _GL_WEIGHTS).reshape(-1)
-    return s, w
+    def line(single, x, t, nodes, s, h, coeffs, centres, radii, cap, base, centre, scale,
+             gradient, velocity, grad):
+        pad = _PAD_SINGLE if single else _PAD_DOUBLE
+        for i in target_range(x.shape[0]):
+            block = _line_sources(x[i], nodes, s, h, coeffs, centres, radii, cap, base, centre,
+                                  scale, pad)
+            block_into(gradient, velocity, grad, i, t[i], block, single)
+
+    return njit(cache=True, error_model="numpy", parallel=target_range is prange)(line)
+
+
+_LINE = {False: _line_loop(range), True: _line_loop(prange)}
+"""_LINE[parallel]: the compiled loop of the refined line rule."""
 
 
 @functools.lru_cache(maxsize=4)
@@ -458,11 +495,14 @@ class InstantFlow:
         self._nodes = np.ascontiguousarray(x)
         self._h = np.diff(s)
         # x_f and f_f interpolated together: columns (x, y, z, f_x, f_y, f_z)
-        self._spline = CubicSpline(s, np.concatenate([x, f], axis=1), axis=0)
-        # level 0: GAUSS_POINTS per panel, panel k owning rows k q .. k q + q - 1
-        s0, w0 = _panel_rule(s[:-1], s[1:], 0)
-        xf0 = self._spline(s0)
-        self._base = (np.ascontiguousarray(xf0[:, :3]), xf0[:, 3:] * w0[:, None])
+        # x_f and f_f interpolated together by cubic splines (columns x, y, z, f_x, f_y,
+        # f_z), panel k's coefficients in self._coeffs[k] (_panel_points)
+        spline = CubicSpline(s, np.concatenate([x, f], axis=1), axis=0)
+        self._coeffs = np.ascontiguousarray(np.moveaxis(spline.c, 0, 1))
+        # level 0: GAUSS_POINTS per panel, panel k owning columns k q .. k q + q - 1
+        self._base_block = _base_rule(self._coeffs, s)
+        self._base = (np.ascontiguousarray(self._base_block[:3].T),
+                      np.ascontiguousarray(self._base_block[3:].T))
         self._near_flag = FLAGELLUM_NEAR * float(self._h.max())
         self._balls = (*_polyline_balls(self._nodes), *_ball(self._nodes))
         # head: the body-frame single layer, its rotation and its regular rule in the lab
@@ -490,41 +530,22 @@ class InstantFlow:
             self._core = self._radius = self._near_head = -1.0
 
     # -- flagellum ---------------------------------------------------------------
-    def _flagellum_near(self, x: np.ndarray, kernel, segments_kernel) -> np.ndarray:
-        """Refined line rule at targets x near the centreline (module docstring)."""
+    def _flagellum_near(self, x: np.ndarray, kernel, gradient: bool, precision: str) -> np.ndarray:
+        """Refined line rule at targets x near the centreline (module docstring): the
+        level-0 rule of all panels (one kernel call) plus every target's refinement
+        sources (_line_sources, generated and summed target by target, _LINE)."""
         out = kernel(x, *self._base)
-        rows, panels, levels = _refined_pairs(x, self._nodes, self._h, *self._balls[:2],
-                                              MAX_LEVEL)
-        if rows.size:
-            first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
-            out[rows[first]] += np.add.reduceat(
-                self._panel_corrections(x, rows, panels, levels, segments_kernel), first)
+        centre, scale = kernel_frame(x, self._base[0], precision)
+        t = (x - centre) * scale
+        velocity = np.empty((0 if gradient else x.shape[0], 3))
+        grad = np.empty((x.shape[0] if gradient else 0, 3, 3))
+        parallel = x.shape[0] * self._base[0].shape[0] > _PARALLEL_PAIRS
+        _LINE[parallel](precision == "single", x, t, self._nodes, self.inst.s, self._h,
+                        self._coeffs, *self._balls[:2], 2.0**MAX_LEVEL, self._base_block,
+                        centre, scale, gradient, velocity, grad)
+        refinement = grad if gradient else velocity
+        out += refinement if scale == 1.0 else scale ** (2 if gradient else 1) * refinement
         return out
-
-    def _panel_corrections(self, x, rows, panels, levels, segments_kernel) -> np.ndarray:
-        """The refinement of the pairs (targets x[rows], ``panels``) at ``levels``: per
-        pair, the sum over panel k's rule at its level (points and point forces f_f(s) w)
-        minus the sum over its level-0 rule (module docstring). One segmented kernel
-        call in which every pair comes twice: over the segment of its (panel, level)
-        (one per pair in use, sorted by level), and over the level-0 segment of its
-        panel (forces -f_f w). Returns the (P, ...) sums."""
-        n_panels = self._h.size
-        combos, segment = np.unique(levels * n_panels + panels, return_inverse=True)
-        combo_level, combo_panel = combos // n_panels, combos % n_panels
-        s = self.inst.s
-        rules = [_panel_rule(s[combo_panel[combo_level == lv]],
-                             s[combo_panel[combo_level == lv] + 1], int(lv))
-                 for lv in np.unique(combo_level)]
-        s_fine = np.concatenate([r[0] for r in rules])
-        xf = self._spline(s_fine)
-        points = np.concatenate([xf[:, :3], self._base[0]])
-        forces = np.concatenate([xf[:, 3:] * np.concatenate([r[1] for r in rules])[:, None],
-                                 -self._base[1]])
-        offsets = np.r_[0, np.cumsum(GAUSS_POINTS << combo_level),
-                        s_fine.size + GAUSS_POINTS * np.arange(1, n_panels + 1)]
-        both = segments_kernel(x[np.r_[rows, rows]], points, forces, offsets,
-                               np.r_[segment, combos.size + panels])
-        return both[: rows.size] + both[rows.size :]
 
     # -- head --------------------------------------------------------------------
     def _classes(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -561,16 +582,10 @@ class InstantFlow:
             raise ValueError(f"precision must be 'double' or 'single', got {precision!r}")
         kernel_fn = stokeslet_gradient_sum if gradient else stokeslet_sum
 
-        segments_fn = stokeslet_gradient_sum_segments if gradient else stokeslet_sum_segments
-
         def kernel(t, p, f):
             # small sums run serially: a parallel launch costs more than it saves
             parallel = t.shape[0] * p.shape[0] > _PARALLEL_PAIRS
             return kernel_fn(t, p, f, precision=precision, parallel=parallel)
-
-        def segments_kernel(t, p, f, offsets, segment):
-            parallel = int(np.diff(offsets)[segment].sum()) > _PARALLEL_PAIRS
-            return segments_fn(t, p, f, offsets, segment, precision=precision, parallel=parallel)
 
         shape = (x.shape[0], 3, 3) if gradient else (x.shape[0], 3)
         out = np.full(shape, np.nan)
@@ -585,7 +600,7 @@ class InstantFlow:
             if not mask.any():
                 continue
             xs = x[mask]
-            flag = (self._flagellum_near(xs, kernel, segments_kernel) if flag_near
+            flag = (self._flagellum_near(xs, kernel, gradient, precision) if flag_near
                     else kernel(xs, *self._far_flag))
             out[mask] = flag
         if self.has_head:

@@ -126,6 +126,37 @@ def test_refined_line_rule_near_a_curved_flagellum():
         assert order > 3.3, (frac, order)
 
 
+def test_refined_line_rule_gradient_and_single_precision():
+    """Near a curved filament (0.01 .. 0.5 grid spacings, every refinement level in
+    use) the refined rule's analytic gradient equals the fourth-order central
+    difference of its velocity, and single precision agrees with double to float32
+    round-off: the per-target sums of the refined line rule in all their variants."""
+    s = np.linspace(0.0, 1.0, 101)
+    ds = run_dataset([0.0], s, _arc(s)[None], _density(s)[None], head_center=np.zeros((1, 3)),
+                     head_angle=[0.0], head_vertices=np.zeros((0, 3)),
+                     head_triangles=np.zeros((0, 3), int), f_head=np.zeros((1, 0, 3)))
+    flow = InstantFlow(instant(ds, 0))
+    h = s[1]
+    x = []
+    for s0, frac in ((0.43, 0.5), (0.2, 0.1), (0.71, 0.03), (0.9, 0.01)):
+        normal = np.array([-np.sin(2.0 * s0), np.cos(2.0 * s0), 0.0])
+        x.append(_arc(np.array([s0]))[0] + frac * h * (normal + np.array([0.0, 0.0, 0.5])))
+    x = np.array(x)
+    u = flow.velocity(x)
+    grad = flow.gradient(x)
+    for i, point in enumerate(x):
+        step = 1e-3 * np.linalg.norm(point - _arc(np.array([0.43, 0.2, 0.71, 0.9]))[i])
+        fd = np.empty((3, 3))
+        for b in range(3):
+            e = np.zeros(3)
+            e[b] = step
+            v = flow.velocity(np.array([point - 2 * e, point - e, point + e, point + 2 * e]))
+            fd[:, b] = (v[0] - 8 * v[1] + 8 * v[2] - v[3]) / (12 * step)
+        assert _rel(grad[i], fd) < 1e-6, (i, _rel(grad[i], fd))
+    assert _rel(flow.velocity(x, precision="single"), u) < 1e-5
+    assert _rel(flow.gradient(x, precision="single"), grad) < 1e-4
+
+
 def test_no_slip_on_a_rigid_head(head1280, rng):
     """Tractions solving the head's BEM problem for a rigid motion (collocation on the
     spheroid, sperm.hydro.head): the flow evaluated ON the surface (collocation points,
