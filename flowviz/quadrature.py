@@ -309,31 +309,21 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
     return k
 
 
-def _pair_rules_loop(pair_range):
-    """_pair_rules compiled with ``pair_range`` = range (serial) or prange (numba threads
-    over the pairs, which write disjoint rows)."""
-
-    def pair_rules(targets, corners, pair_target, pair_element, s_nodes, s_weights, t_nodes,
-                   t_weights, panel, offsets, pts, wts, fill):
-        for m in pair_range(pair_target.shape[0]):
-            e = pair_element[m]
-            start = offsets[m] if fill else 0
-            end = _target_rule_core(
-                targets[pair_target[m]], corners[e, 0], corners[e, 1], corners[e, 2],
-                s_nodes, s_weights, t_nodes, t_weights, panel, pts, wts, start, fill,
-            )
-            if not fill:
-                offsets[m + 1] = end
-
-    return njit(cache=True, error_model="numpy", parallel=pair_range is prange)(pair_rules)
-
-
-_PAIR_RULES = {False: _pair_rules_loop(range), True: _pair_rules_loop(prange)}
-"""_PAIR_RULES[parallel](targets, corners, pair_target, pair_element, s_nodes, s_weights,
-t_nodes, t_weights, panel, offsets, pts, wts, fill): polar-sinh rules of (target, element)
-pairs, counts into offsets[1:] or points. With fill=False, offsets[m + 1] receives the
-size of pair m's rule; with fill=True, pair m's points and weights go to pts,
-wts[offsets[m]:offsets[m + 1]]."""
+@njit(cache=True, error_model="numpy")
+def _pair_rules(targets, corners, pair_target, pair_element, s_nodes, s_weights, t_nodes,
+                t_weights, panel, offsets, pts, wts, fill):
+    """Polar-sinh rules of (target, element) pairs, counts into offsets[1:] or points: with
+    fill=False, offsets[m + 1] receives the size of pair m's rule; with fill=True, pair
+    m's points and weights go to pts, wts[offsets[m]:offsets[m + 1]]."""
+    for m in range(pair_target.shape[0]):
+        e = pair_element[m]
+        start = offsets[m] if fill else 0
+        end = _target_rule_core(
+            targets[pair_target[m]], corners[e, 0], corners[e, 1], corners[e, 2],
+            s_nodes, s_weights, t_nodes, t_weights, panel, pts, wts, start, fill,
+        )
+        if not fill:
+            offsets[m + 1] = end
 
 
 @functools.lru_cache(maxsize=16)
@@ -343,21 +333,20 @@ def _gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
     return nodes.astype(np.float64), weights.astype(np.float64)
 
 
-def _rules(targets, corners, pair_target, pair_element, n_angular, n_radial, parallel=False):
-    """Flat points (K, 3), weights (K,) and offsets (P + 1,) of the pairs' rules
-    (``parallel``: numba threads over the pairs)."""
+def _rules(targets, corners, pair_target, pair_element, n_angular, n_radial):
+    """Flat points (K, 3), weights (K,) and offsets (P + 1,) of the pairs' rules (for the
+    dense matrix and target_rule; SingleLayer.evaluate makes them target by target)."""
     s_nodes, s_weights = _gauss(n_angular)
     t_nodes, t_weights = _gauss(n_radial)
     offsets = np.zeros(pair_target.shape[0] + 1, dtype=np.int64)
     dummy_p, dummy_w = np.empty((0, 3)), np.empty(0)
     args = (targets, corners, pair_target, pair_element, s_nodes, s_weights, t_nodes, t_weights,
             PANEL)
-    pair_rules = _PAIR_RULES[bool(parallel)]
-    pair_rules(*args, offsets, dummy_p, dummy_w, False)
+    _pair_rules(*args, offsets, dummy_p, dummy_w, False)
     offsets = np.cumsum(offsets)
     pts = np.empty((offsets[-1], 3))
     wts = np.empty(offsets[-1])
-    pair_rules(*args, offsets, pts, wts, True)
+    _pair_rules(*args, offsets, pts, wts, True)
     return pts, wts, offsets
 
 
@@ -510,7 +499,7 @@ def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners
     if surface:
         n += (nh - (hi - lo)) * q
     width = -(-n // pad) * pad
-    s = np.zeros((6, width))
+    s = np.empty((6, width))
     points = s[:3].T
     weights = np.empty(width)
     k = 0
@@ -790,8 +779,9 @@ class SingleLayer:
         corrected by _add_mid_corrections."""
         starts = np.flatnonzero(np.r_[True, pair_target[1:] != pair_target[:-1], True])
         targets = pair_target[starts[:-1]]
-        centre, scale = kernel_frame(x[targets], self.vertices, precision)
-        t = (x[targets] - centre) * scale
+        xs = x[targets]
+        centre, scale = kernel_frame(xs, self.vertices, precision)
+        t = (xs - centre) * scale
         s_nodes, s_weights = _gauss(N_ANGULAR)
         t_nodes, t_weights = _gauss(N_RADIAL)
         velocity = np.empty((0 if gradient else targets.size, 3))

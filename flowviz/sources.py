@@ -424,7 +424,7 @@ def _line_sources(p, nodes, s, h, coeffs, centres, radii, cap, base, centre, sca
             if levels[k] > 0:
                 n += GAUSS_POINTS * ((1 << levels[k]) + 1)
     width = -(-n // pad) * pad
-    block = np.zeros((6, width))
+    block = np.empty((6, width))
     col = 0
     for k in range(n_segments):
         if levels[k] == 0:

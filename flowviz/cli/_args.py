@@ -1,4 +1,5 @@
-"""Options shared by the sub-commands that evaluate a run's flow on a plane grid.
+"""What the flowviz sub-commands share: the parser of a command on one run file, the
+refusal to replace an output, and the grid selection options.
 
 ``flowviz field``, ``flowviz movie`` and ``flowviz export`` choose the grid's
 plane, its frame and the saved times the same way; each adds its own
@@ -8,6 +9,21 @@ plane, its frame and the saved times the same way; each adds its own
 from __future__ import annotations
 
 import argparse
+import os
+
+
+def run_command(subparsers, name: str, doc: str, help: str) -> argparse.ArgumentParser:
+    """The sub-parser of command ``name`` with its positional run file; its description is
+    the first line of the command module's docstring ``doc`` after its first ': '."""
+    p = subparsers.add_parser(name, help=help, description=doc.splitlines()[0].split(": ", 1)[1])
+    p.add_argument("run", help="run file (netCDF, docs/dataset.md)")
+    return p
+
+
+def refuse_existing(path, overwrite: bool) -> None:
+    """FileExistsError if ``path`` exists and --overwrite was not given."""
+    if os.path.exists(path) and not overwrite:
+        raise FileExistsError(f"{path} exists; pass --overwrite to replace it")
 
 
 def add_selection_options(p: argparse.ArgumentParser) -> None:

@@ -10,14 +10,12 @@ from __future__ import annotations
 import argparse
 import json
 
+from flowviz.cli._args import run_command
+
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "decay",
-        help="far-field decay exponents of the flow along rays from the flagellum tip",
-        description=__doc__.splitlines()[0].split(": ", 1)[1],
-    )
-    p.add_argument("run", help="run file (netCDF, docs/dataset.md)")
+    p = run_command(subparsers, "decay", __doc__,
+                    "far-field decay exponents of the flow along rays from the flagellum tip")
     p.add_argument("--json", action="store_true",
                    help='print {"axial": {...}, "transverse": {...}} as JSON')
     p.add_argument("--time", type=float, default=None,

@@ -11,17 +11,14 @@ from __future__ import annotations
 
 import argparse
 
-from flowviz.cli._args import time_window
+from flowviz.cli._args import run_command, time_window
 from flowviz.cli.movie import add_grid_options, selection
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "export",
-        help="ParaView (.pvd) time series of the flagellum, the head and optionally the flow",
-        description=__doc__.splitlines()[0].split(": ", 1)[1],
-    )
-    p.add_argument("run", help="run file (netCDF, docs/dataset.md)")
+    p = run_command(subparsers, "export", __doc__,
+                    "ParaView (.pvd) time series of the flagellum, the head and optionally "
+                    "the flow")
     p.add_argument("directory", help="output directory (created if needed)")
     p.add_argument("--field", action="store_true",
                    help="also export the flow on a plane grid (grid options below)")

@@ -15,18 +15,14 @@ from datetime import UTC, datetime
 import numpy as np
 
 from flowviz import __version__
-from flowviz.cli._args import add_selection_options, time_window
+from flowviz.cli._args import add_selection_options, refuse_existing, run_command, time_window
 
 QUANTITY_CHOICES = ("velocity", "vorticity")
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "field",
-        help="velocity and vorticity of a run on a planar grid, written as netCDF",
-        description=__doc__.splitlines()[0].split(": ", 1)[1],
-    )
-    p.add_argument("run", help="run file (netCDF, docs/dataset.md)")
+    p = run_command(subparsers, "field", __doc__,
+                    "velocity and vorticity of a run on a planar grid, written as netCDF")
     p.add_argument("-o", "--output", required=True, help="output netCDF file")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.add_argument("--extent", type=float, nargs=4, metavar=("MIN1", "MAX1", "MIN2", "MAX2"),
@@ -106,8 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from flowviz.io import open_run
 
     out_path = args.output
-    if os.path.exists(out_path) and not args.overwrite:
-        raise FileExistsError(f"{out_path} exists; pass --overwrite to replace it")
+    refuse_existing(out_path, args.overwrite)
     ds = open_run(args.run)
     idx = select_times(ds, time_window(args), stride=args.stride)
     frame = comoving_frame(ds) if args.frame == "body" else args.frame

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from flowviz.cli._args import add_selection_options, time_window
+from flowviz.cli._args import add_selection_options, refuse_existing, run_command, time_window
 
 
 def add_grid_options(p: argparse.ArgumentParser, what: str) -> None:
@@ -48,12 +48,8 @@ def selection(ds, args):
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "movie",
-        help="off-screen movie (mp4 or gif) of the vorticity or speed of a run's flow",
-        description=__doc__.splitlines()[0].split(": ", 1)[1],
-    )
-    p.add_argument("run", help="run file (netCDF, docs/dataset.md)")
+    p = run_command(subparsers, "movie", __doc__,
+                    "off-screen movie (mp4 or gif) of the vorticity or speed of a run's flow")
     p.add_argument("-o", "--output", required=True, help="movie file, .mp4 or .gif")
     p.add_argument("--quantity", choices=("vorticity", "speed"), default="vorticity",
                    help="field shown (default vorticity)")
@@ -69,13 +65,11 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
 
     from flowviz.io import open_run
     from flowviz.render import render_movie
 
-    if os.path.exists(args.output) and not args.overwrite:
-        raise FileExistsError(f"{args.output} exists; pass --overwrite to replace it")
+    refuse_existing(args.output, args.overwrite)
     ds = open_run(args.run)
     _, _, grid = selection(ds, args)
     movie = render_movie(

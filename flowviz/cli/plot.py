@@ -11,18 +11,14 @@ r^-2 guides and fitted exponents).
 from __future__ import annotations
 
 import argparse
-import os
 
+from flowviz.cli._args import refuse_existing, run_command
 from flowviz.plot import KINDS
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "plot",
-        help="flow figure of a run: instantaneous, vorticity, mean or decay",
-        description=__doc__.splitlines()[0].split(": ", 1)[1],
-    )
-    p.add_argument("run", help="run file (netCDF, docs/dataset.md)")
+    p = run_command(subparsers, "plot", __doc__,
+                    "flow figure of a run: instantaneous, vorticity, mean or decay")
     p.add_argument("--kind", choices=KINDS, default="instantaneous",
                    help="figure (default instantaneous)")
     p.add_argument("-o", "--output", required=True,
@@ -43,8 +39,7 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from flowviz.plot import plot_flow
 
-    if os.path.exists(args.output) and not args.overwrite:
-        raise FileExistsError(f"{args.output} exists; pass --overwrite to replace it")
+    refuse_existing(args.output, args.overwrite)
     if args.resolution < 2:
         raise ValueError(f"--resolution must be >= 2, got {args.resolution}")
     if args.dpi < 10:
