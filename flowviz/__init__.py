@@ -2,7 +2,7 @@
 
 Stokeslet sums of the flagellum and head tractions on planar grids or arbitrary
 points (numba, parallel), vorticity from the analytic Stokeslet gradient, beat
-averages, far-field decay fits, plots and off-screen movies. It needs nothing
+averages, far-field decay fits, force multipoles, plots and off-screen movies. It needs nothing
 from a run but its netCDF file (see docs/dataset.md); the Stokes kernels here
 are the bottom layer that ``sperm`` also uses.
 
@@ -28,6 +28,7 @@ _LAZY = {
     "plane_grid": "flowviz.grids",
     "time_average": "flowviz.average",
     "decay_fit": "flowviz.decay",
+    "multipoles": "flowviz.moments",
     "plot_flow": "flowviz.plot",
     "render_movie": "flowviz.render",
     "export_vtk": "flowviz.render",

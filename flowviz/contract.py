@@ -74,6 +74,8 @@ TIME_SERIES = (
        "B L-1", required=False),
     _V("dissipated_work", ("time",), "dissipated work int_0^t P_d dt, accumulated step by step",
        "B L-1", required=False),
+    _V("mu_a", ("time",), "activity mu_a in force (Params.mu_a_at: a ramp of mu_a in time)", "1",
+       required=False),
 )
 
 #: variables without a time dimension, written once when the file is created

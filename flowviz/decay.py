@@ -17,6 +17,19 @@ the tip at that instant. The exponent p of |u| ~ C r^p is the least-squares
 slope of log|u| against log r at n_r points spaced geometrically over
 [r_min, r_max] (the far field, in units of the flagellum length L), with its
 standard error from the residuals.
+
+The far field's amplitude is checked against the tractions' force dipole
+(flowviz.multipoles, the article's Eq. 40): along each ray, ``amplitude`` is
+the median of r^2 |u| over the fitted points and ``predicted_amplitude`` the
+same median for the point-force-dipole field (xi_perp/Sp^4) [3 x (x.D^S.x)/r^5
++ 2 D^A.x/r^3] (flowviz.moments.dipole_velocity) of the beat-mean dipole
+(body frame) at x measured from the beat-mean centre of volume in the
+co-moving frame, or, for an instant, of that instant's dipole at x - x_c(t)
+(lab frame); r stays the distance from the tip. A force-free swimmer's ratio
+tends to 1 as r grows (the quadrupole's relative part falls as L / r); a net
+force (a tethered filament) makes it grow like r. Runs without the attribute
+``epsilon`` (the flagellum radius of the centre of volume; not a required
+attribute of the contract) get no prediction (None).
 """
 
 from __future__ import annotations
@@ -30,8 +43,10 @@ from flowviz.average import time_average
 from flowviz.fields import velocity
 from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
 from flowviz.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
+from flowviz.moments import dipole_velocity, lab_moments, multipoles
 
-__all__ = ["DIRECTIONS", "decay_fit", "decay_profile", "fit_power_law"]
+__all__ = ["DIRECTIONS", "decay_fit", "decay_profile", "fit_power_law", "predicted_speed",
+           "ray_amplitudes"]
 
 DIRECTIONS = ("axial", "transverse")
 #: the default far-field range of the fits, units of L (finite-size terms bend the
@@ -93,7 +108,9 @@ def decay_profile(
     """|u| along the axial and transverse rays from the tip (module docstring).
 
     Returns a DataArray over (direction, r) with the ray origin and directions
-    (lab frame for an instant, co-moving frame for the beat average) as attributes.
+    (lab frame for an instant, co-moving frame for the beat average) as attributes,
+    and, for a run with the attribute epsilon, the coordinate ``predicted_speed``
+    (direction, r): |u| of the tractions' point force dipole (``predicted_speed``).
     """
     r = _check_range(r_min, r_max, n_r)
     need = FLOW_VARIABLES + (PERIOD_VARIABLES if time is None and period is None else ())
@@ -120,10 +137,17 @@ def decay_profile(
     else:
         u = velocity(ds, points, time=float(time)).values
     mag = np.linalg.norm(u, axis=-1).reshape(2, r.size)
+    coords = {"direction": list(DIRECTIONS), "r": ("r", r, {"units": "L"})}
+    if "epsilon" in ds.attrs:
+        when = window if time is None else k
+        pred = predicted_speed(ds, points, when, frame).reshape(2, r.size)
+        coords["predicted_speed"] = (("direction", "r"), pred, {
+            "long_name": "|u| of the point force dipole of the tractions (flowviz.multipoles)",
+            "units": "L tau0-1"})
     return xr.DataArray(
         mag,
         dims=("direction", "r"),
-        coords={"direction": list(DIRECTIONS), "r": ("r", r, {"units": "L"})},
+        coords=coords,
         name="speed",
         attrs={
             "long_name": "magnitude of the fluid velocity along rays from the flagellum tip",
@@ -134,6 +158,46 @@ def decay_profile(
             "average": "beat average" if time is None else f"instant t = {t[k]!r}",
         },
     )
+
+
+def predicted_speed(ds: xr.Dataset, points: np.ndarray, when, frame) -> np.ndarray:
+    """|u| of the point force dipole of the tractions at ``points`` (module docstring).
+
+    Parameters
+    ----------
+    ds : run Dataset (checked by flowviz.io.open_run, with the attribute epsilon)
+    points : (M, 3) targets: co-moving frame coordinates for a beat average, lab
+        positions for an instant
+    when : a flowviz.grids.BeatWindow (the beat-mean dipole in the co-moving
+        ``frame`` of that window) or a saved-instant index (that instant's dipole)
+    frame : the flowviz.grids.ComovingFrame of the window (unused for an instant)
+
+    Returns
+    -------
+    (M,) speeds in L / tau0.
+    """
+    prefactor = float(ds.attrs["xi_perp"]) / float(ds.attrs["Sp"]) ** 4
+    if isinstance(when, int | np.integer):
+        m = lab_moments(ds, [int(when)])
+        return np.linalg.norm(dipole_velocity(m["D"][0], points - m["x_c"][0], prefactor), axis=1)
+    m = multipoles(ds, period=when.period, n_periods=when.n_periods)
+    t, w, xc = m["time"].values, m["beat_weight"].values, m["x_c"].values
+    centre = sum(w[k] * frame.to_frame(xc[k : k + 1], t[k])[0] for k in np.nonzero(w)[0])
+    return np.linalg.norm(dipole_velocity(m["D_body_mean"].values, points - centre, prefactor),
+                          axis=1)
+
+
+def ray_amplitudes(profile: xr.DataArray, direction: str, far: np.ndarray) -> dict:
+    """amplitude (median r^2 |u| over the points ``far`` (bool (n_r,)) of a decay_profile's
+    ray ``direction``), predicted_amplitude (the same for its predicted_speed, or None)
+    and amplitude_ratio (their ratio, or None)."""
+    r = profile["r"].values[far]
+    amplitude = float(np.median(r**2 * profile.sel(direction=direction).values[far]))
+    if "predicted_speed" not in profile.coords:
+        return {"amplitude": amplitude, "predicted_amplitude": None, "amplitude_ratio": None}
+    pred = float(np.median(r**2 * profile["predicted_speed"].sel(direction=direction).values[far]))
+    return {"amplitude": amplitude, "predicted_amplitude": pred,
+            "amplitude_ratio": amplitude / pred}
 
 
 def decay_fit(
@@ -160,9 +224,15 @@ def decay_fit(
     Returns
     -------
     {"axial": fit, "transverse": fit}, each fit a dict of fit_power_law
-    (exponent, stderr, prefactor, r_min, r_max, n_points, rms_residual).
+    (exponent, stderr, prefactor, r_min, r_max, n_points, rms_residual) and
+    amplitude (median of r^2 |u| over the fitted points, L^3 / tau0),
+    predicted_amplitude (the same for the tractions' point force dipole, module
+    docstring; None for a run without the attribute epsilon) and
+    amplitude_ratio (amplitude / predicted_amplitude, or None).
     """
     profile = decay_profile(ds, r_min, r_max, n_r, time=time, period=period,
                             n_periods=n_periods, transient=transient)
     r = profile["r"].values
-    return {d: fit_power_law(r, profile.sel(direction=d).values) for d in DIRECTIONS}
+    every = np.ones(r.size, dtype=bool)
+    return {d: fit_power_law(r, profile.sel(direction=d).values)
+            | ray_amplitudes(profile, d, every) for d in DIRECTIONS}

@@ -11,7 +11,11 @@ matplotlib Figure:
   over |<u>| normalised by its maximum (Fig. velav a);
 - ``plot_decay``: |<u>| along the axial and transverse rays from the flagellum
   tip, log-log, with r^-1 and r^-2 guides and the fitted exponents
-  (flowviz.decay_fit, Fig. velav b);
+  (flowviz.decay_fit, Fig. velav b), and the far field of the tractions' point
+  force dipole (flowviz.multipoles) where the run has one;
+- ``plot_multipoles``: the stresslet D^S and the quadrupole parts K^S and K^A
+  (flowviz.multipoles, the published article's Fig. 10) over the last beats,
+  body frame, with their beat means;
 
 and ``plot_flow(ds, kind=...)`` choosing one of them by name. The swimmer
 (flagellum centreline and the outline of the head mesh, from
@@ -43,6 +47,7 @@ __all__ = [
     "plot_flow",
     "plot_instantaneous",
     "plot_mean",
+    "plot_multipoles",
     "plot_vorticity",
     "robust_limit",
     "snapshot_extent",
@@ -51,7 +56,7 @@ __all__ = [
 ]
 
 #: the kinds of ``plot_flow`` (and of ``flowviz plot --kind``)
-KINDS = ("instantaneous", "vorticity", "mean", "decay")
+KINDS = ("instantaneous", "vorticity", "mean", "decay", "multipoles")
 #: percentile of |value| at which colour maps of singular fields saturate
 ROBUST_PERCENTILE = 99.0
 _AXIS = "xyz"
@@ -383,7 +388,11 @@ def plot_decay(ds=None, *, profile: xr.DataArray | None = None,
 
     Log-log, with guides ~ r^-1 and r^-2 through the far-field data and the
     exponents fitted over ``fit_range`` (flowviz.decay.fit_power_law, the fit of
-    flowviz.decay_fit) in the legend.
+    flowviz.decay_fit) in the legend. A profile with the coordinate
+    ``predicted_speed`` (flowviz.decay.decay_profile of a run with the attribute
+    epsilon) also gets the point force dipole of the tractions (thin black dash-dot,
+    on top of its ray) from a tenth of the fit range's start outwards, and the ratio of the
+    median r^2 |u| of the two over the fit range in the legend.
 
     Parameters
     ----------
@@ -392,7 +401,7 @@ def plot_decay(ds=None, *, profile: xr.DataArray | None = None,
         over DECAY_PROFILE_RANGE with ``n_r`` points, beat average (or ``time``)
     fit_range : (r_min, r_max) of the fit, within the profile's range
     """
-    from flowviz.decay import DIRECTIONS, decay_profile, fit_power_law
+    from flowviz.decay import DIRECTIONS, decay_profile, fit_power_law, ray_amplitudes
 
     if profile is None:
         if ds is None:
@@ -410,12 +419,20 @@ def plot_decay(ds=None, *, profile: xr.DataArray | None = None,
     fig, ax = _new_axes(ax, figsize=(5.6, 4.4))
     colors = {"axial": "C0", "transverse": "C3"}
     ref = None
+    predicted = "predicted_speed" in profile.coords
+    outer = r >= lo / 10
     for d in DIRECTIONS:
         mag = profile.sel(direction=d).values
         fit = fit_power_law(r[far], mag[far])
         ax.loglog(r, mag, color=colors[d], lw=1.8,
                   label=f"{d}: exponent {fit['exponent']:.3f} ± {fit['stderr']:.1g}")
         ref = mag[far][0] if ref is None else max(ref, mag[far][0])
+        if predicted:
+            amp = ray_amplitudes(profile, d, far)
+            ax.loglog(r[outer], profile["predicted_speed"].sel(direction=d).values[outer],
+                      color="k", ls="-.", lw=1.0, zorder=3,
+                      label=f"{d}: point dipole of the tractions "
+                            f"(amplitude ratio {amp['amplitude_ratio']:.3f})")
     r0 = r[far][0]
     guide = r[r >= r0 / 30]
     for p, style in ((-1, "--"), (-2, ":")):
@@ -429,14 +446,77 @@ def plot_decay(ds=None, *, profile: xr.DataArray | None = None,
     return fig
 
 
+#: (label, tensor variable, index) of the curves of plot_multipoles, per panel (in-plane
+#: components of a planar beat; K^S_ijk = K^S_jik and K^A_ijk = -K^A_jik)
+MULTIPOLE_CURVES = (
+    ("$D^S$", "D_S_body", ((0, 0), (0, 1), (1, 1))),
+    ("$K^S$", "K_S_body", ((0, 0, 0), (0, 0, 1), (0, 1, 0), (0, 1, 1), (1, 1, 0), (1, 1, 1))),
+    ("$K^A$", "K_A_body", ((0, 1, 0), (0, 1, 1))),
+)
+
+
+def plot_multipoles(ds=None, *, multipoles: xr.Dataset | None = None, n_beats: float = 2.0,
+                    period: float | None = None, n_periods: int | None = None,
+                    transient: float | None = None):
+    """The stresslet D^S and the quadrupole parts K^S, K^A over the last beats (Fig. 10).
+
+    Three panels against t / T over the last ``n_beats`` periods of the run, body
+    frame (x along the mean swimming direction), in-plane components
+    (MULTIPOLE_CURVES), each with its beat mean (flowviz.multipoles) as a dashed line
+    of the same colour; D^S_11 > 0 is a pusher.
+
+    Parameters
+    ----------
+    ds : run file path or contract Dataset (not needed if ``multipoles`` is given)
+    multipoles : a flowviz.moments.multipoles Dataset; default: computed from ds
+    n_beats : periods shown (> 0; at most the saved run)
+    period, n_periods, transient : the beat window of the means (flowviz.grids.beat_window)
+    """
+    from flowviz.moments import multipoles as compute
+
+    if multipoles is None:
+        if ds is None:
+            raise ValueError("plot_multipoles needs a run (ds) or multipoles (multipoles=)")
+        multipoles = compute(ds, period=period, n_periods=n_periods, transient=transient)
+    m = multipoles
+    T = float(m.attrs["period"])
+    t = m["time"].values
+    if not (math.isfinite(n_beats) and 0 < n_beats <= (t[-1] - t[0]) / T):
+        raise ValueError(f"n_beats must be in (0, {(t[-1] - t[0]) / T:.3g}] (periods of "
+                         f"{T:.4g} in the run), got {n_beats!r}")
+    shown = t >= t[-1] - n_beats * T
+    phase = (t[shown] - t[-1]) / T + n_beats
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(6.4, 8.0), sharex=True, layout="constrained")
+    for ax, (name, var, indices) in zip(axes, MULTIPOLE_CURVES, strict=True):
+        series, mean = m[var].values, m[f"{var}_mean"].values
+        for n, index in enumerate(indices):
+            color = f"C{n}"
+            label = f"{name}$_{{{''.join(str(i + 1) for i in index)}}}$"
+            ax.plot(phase, series[(shown, *index)], color=color, lw=1.5, label=label)
+            ax.axhline(mean[index], color=color, ls="--", lw=0.9)
+        ax.axhline(0.0, color="0.6", lw=0.6, zorder=0)
+        ax.set_ylabel(name)
+        ax.legend(fontsize="small", ncol=3)
+    axes[-1].set_xlabel(f"t / T (T = {T:.4g} $\\tau_0$; the last {n_beats:g} beats)")
+    pusher = 100 * float(m.attrs["pusher_fraction"])
+    d11 = float(m["D_S_body_mean"].values[0, 0])
+    axes[0].set_title(f"force multipoles, body frame (dashed: beat means)\nmean $D^S_{{11}}$ = "
+                      f"{d11:.3g} ({'pusher' if d11 > 0 else 'puller'}), "
+                      f"$D^S_{{11}} > 0$ {pusher:.0f} % of the beat", fontsize="medium")
+    return fig
+
+
 def plot_flow(ds, kind: str = "instantaneous", **options):
     """The figure of ``kind`` (one of KINDS) for run ``ds``; options go to its function:
-    plot_instantaneous, plot_vorticity, plot_mean or plot_decay."""
+    plot_instantaneous, plot_vorticity, plot_mean, plot_decay or plot_multipoles."""
     functions = {
         "instantaneous": plot_instantaneous,
         "vorticity": plot_vorticity,
         "mean": plot_mean,
         "decay": plot_decay,
+        "multipoles": plot_multipoles,
     }
     if kind not in functions:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")

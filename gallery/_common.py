@@ -129,7 +129,7 @@ def setup(doc: str) -> Setup:
     if tiny:
         return Setup(True, args.out, Nf=21, Nh=80, dt=2e-3, save_every=10, t_end=1.0, grid=24,
                      sweep_Sp=(4.0, 8.0), sweep_mu_a=(4000.0, 12000.0), sweep_t_end=0.5,
-                     sweep_Nf=21, n_cheb=16, started=time.perf_counter())
+                     sweep_Nf=21, n_cheb=24, started=time.perf_counter())
     # beats of period ~4 tau0 settle after ~10 tau0: runs of 20 tau0, saved every 0.1 tau0
     # (dt = 1e-3 blows up at mu_a ~ 1e4 on these grids; 5e-4 does not)
     return Setup(False, args.out, Nf=41, Nh=80, dt=5e-4, save_every=200, t_end=20.0, grid=120,

@@ -3,7 +3,9 @@ Waveforms over one beat in the two modes of swimming
 ====================================================
 
 The paper's Fig. 4: superimposed flagellar shapes over one period of the beat
-at Sp = 4 for (a) mu_a = 5820 (mode 1) and (b) mu_a = 10910 (mode 2), drawn in
+at Sp = 4 for (a) mu_a = 5820 (the article's mode 1) and (b) mu_a = 10910 (its
+mode 2), each titled with the mode that sperm.analysis finds (docs/model.md §10.5:
+from the concavity of the junction's path; "mode ?" where it is undefined), drawn in
 the co-moving frame (translating with the cell's mean velocity, x along the
 mean swimming direction; flowviz.grids.comoving_frame), coloured by the phase
 of the beat, with the head at the first instant. The period is that found by
@@ -24,14 +26,17 @@ from flowviz.plot import draw_swimmer, swimmer_geometry
 from sperm.analysis import analyze_run
 
 run = setup(__doc__)
-cases = {"mode 1": 5820.0, "mode 2": 10910.0}
+cases = {"a": 5820.0, "b": 10910.0}
 runs = {name: run.run(f"Sp4_mu_a{mu:.0f}", Sp=4.0, mu_a=mu) for name, mu in cases.items()}
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
 for ax, (name, ds) in zip(axes, runs.items(), strict=True):
-    beat = analyze_run(ds).beat
+    analysis = analyze_run(ds)
+    beat = analysis.beat
     t = ds["time"].values
+    mode = analysis.mode
+    label = f"mode {mode:.0f}" if np.isfinite(mode) else "mode ?"
     if beat.oscillating:
         t0 = t[-1] - beat.period
         title = f"period {beat.period:.3f} $\\tau_0$"
@@ -49,6 +54,5 @@ for ax, (name, ds) in zip(axes, runs.items(), strict=True):
     ax.set_aspect("equal")
     ax.set_xlabel("x / L (co-moving frame)")
     ax.set_ylabel("y / L")
-    ax.set_title(f"({'ab'[list(runs).index(name)]}) Sp = 4, $\\mu_a$ = {cases[name]:g} "
-                 f"({name}): {title}")
+    ax.set_title(f"({name}) Sp = 4, $\\mu_a$ = {cases[name]:g} ({label}): {title}")
 run.save(fig, "waveforms")

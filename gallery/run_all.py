@@ -20,10 +20,13 @@ SCRIPTS = (
     "plot_linear_stability.py",
     "plot_waveforms.py",
     "plot_trajectories_pca.py",
+    "plot_hysteresis.py",
     "plot_sweep_maps.py",
+    "plot_mode_maps.py",
     "plot_efficiency.py",
     "plot_flow_instantaneous.py",
     "plot_flow_mean_decay.py",
+    "plot_multipoles.py",
 )
 
 

@@ -35,6 +35,7 @@ _LAZY = {
     "analyze": "sperm.analysis",
     "stability": "sperm.analysis.stability",
     "sweep": "sperm.sweeps",
+    "state_at": "sperm.io",
 }
 
 __all__ = ["HEAD_MESH_SIZES", "ParameterError", "Params", "SpermWarning", *_LAZY]

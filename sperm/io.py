@@ -17,8 +17,14 @@ whatever the size of the file; nothing is copied, except once when a run is
 resumed, when a reader holds the old file open (HDF5's file lock tells), or on
 a file system without hard links.
 
-Public API: RunWriter, open_run, read_checkpoint, run_progress, estimate_size,
-check_disk_space, check_output_path, FORMAT_VERSION, RunOutputError.
+Continuation (docs/dataset.md, optional attributes): ``state_at(path, time)``
+reads the state of one record of a run file as a :class:`RunState`, from which
+``sperm.Simulation(params, initial=state)`` starts another run, with other
+parameters if wanted.
+
+Public API: RunWriter, open_run, read_checkpoint, read_attrs, run_progress, state_at,
+RunState, param_changes, estimate_size, check_disk_space, check_output_path, FORMAT_VERSION,
+RunOutputError.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ import subprocess
 import sys
 import weakref
 from collections.abc import Mapping
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -50,13 +57,17 @@ __all__ = [
     "FORMAT_VERSION",
     "RunFileError",
     "RunOutputError",
+    "RunState",
     "RunWriter",
     "check_disk_space",
     "check_output_path",
     "estimate_size",
     "open_run",
+    "param_changes",
+    "read_attrs",
     "read_checkpoint",
     "run_progress",
+    "state_at",
 ]
 
 #: version of the layout written here; files of another version are refused on resume
@@ -70,6 +81,8 @@ COMPLEVEL = 1
 #: static variables the writer needs, in the order written
 STATIC_NAMES = ("s", *(v.name for v in STATIC))
 _AXES = ("x", "y", "z")
+#: a requested record time matches a record within this fraction of the record interval
+TIME_MATCH = 1e-6
 
 
 class RunOutputError(ValueError):
@@ -145,6 +158,11 @@ def _history_line(action: str) -> str:
     return f"{_now()}: {action} by sperm {__version__} ({command})"
 
 
+def param_changes(old: Params, new: Params) -> list[str]:
+    """Names of the Params fields whose values differ between ``old`` and ``new``."""
+    return [f.name for f in fields(Params) if getattr(old, f.name) != getattr(new, f.name)]
+
+
 # -- size estimate and disk space -------------------------------------------
 def estimate_size(params: Params, t_end: float, n_elements: int | None = None,
                   n_vertices: int | None = None) -> int:
@@ -218,6 +236,9 @@ class RunWriter:
     chunk_records : records per chunk along ``time``; default: the number of
         records of the first flush, so that a flush writes whole chunks (a chunk
         rewritten by later flushes would leave dead space in the file).
+    attrs : extra global attributes of a new file (numbers, strings or lists of
+        numbers), e.g. the ``continued_from`` attributes of a continued run
+        (:meth:`RunState.attrs`); not used on resume (the file has them).
 
     ``append(time, record, checkpoint)`` keeps one saved step in memory (record:
     every TIME_SERIES variable of flowviz.contract at that step; checkpoint: the
@@ -228,7 +249,8 @@ class RunWriter:
 
     def __init__(self, path: str | os.PathLike, params: Params, static: Mapping[str, Any],
                  overwrite: bool = False, *, resume: bool = False,
-                 chunk_records: int | None = None) -> None:
+                 chunk_records: int | None = None,
+                 attrs: Mapping[str, Any] | None = None) -> None:
         if not isinstance(params, Params):
             raise TypeError(f"params must be a sperm.Params, got {type(params).__name__}")
         if chunk_records is not None and (not isinstance(chunk_records, int) or chunk_records < 1):
@@ -248,6 +270,7 @@ class RunWriter:
         self._behind: list[tuple[float, dict[str, np.ndarray]]] = []
         self._checkpoint: dict[str, Any] | None = None
         self._chunk = chunk_records
+        self._extra_attrs = dict(attrs or {})
         self._closed = False
         self._new_attrs: dict[str, Any] = {}
         self._attr_flushes = 0
@@ -316,10 +339,9 @@ class RunWriter:
             _check_format(nc, self.path)
             stored = Params.from_attrs(nc.__dict__)
             if stored != self.params:
-                diff = sorted(k for k, v in stored.to_dict().items()
-                              if self.params.to_dict()[k] != v)
                 raise ValueError(f"cannot resume {self.path} with other parameters: "
-                                 f"{', '.join(diff)} differ from the file's")
+                                 f"{', '.join(param_changes(stored, self.params))} differ "
+                                 f"from the file's")
             for name, value in self._static.items():
                 if name not in nc.variables or not np.array_equal(nc[name][...], value):
                     raise ValueError(f"cannot resume {self.path}: static variable {name} "
@@ -357,6 +379,7 @@ class RunWriter:
             FORMAT_ATTR: FORMAT_VERSION,
             "head_rule": HEAD_RULE,
             **p.to_attrs(),
+            **self._extra_attrs,
         }
         nc.setncatts(attrs)
         t = nc.createVariable("time", "f8", ("time",))
@@ -673,3 +696,144 @@ def run_progress(path: str | os.PathLike) -> tuple[int, float | None]:
         _check_format(nc, path)
         n = len(nc.dimensions["time"])
         return n, (float(nc["time"][n - 1]) if n else None)
+
+
+# -- continuation: the state of one record ------------------------------------------
+@dataclass(frozen=True)
+class RunState:
+    """The state of one record of a run file, to start another run from it.
+
+    Made by :func:`state_at`; ``sperm.Simulation(params, initial=state)`` starts
+    from it, at time ``time`` (docs/model.md §12.5).
+
+    Attributes
+    ----------
+    path : the run file it was read from
+    time : the record's time (units of tau0); the new run's clock starts there
+    record : the record's index in the file
+    params : the Params of that file (the origin's parameters)
+    phi, n_plus, n_minus : (Nf,) the record's tangent angle and motor fractions
+        (phi(0) is the head's orientation)
+    x0 : (3,) the record's junction position x(s = 0)
+    works : (2,) the accumulated active and dissipated work at the record (zeros
+        for a file without ``active_work`` / ``dissipated_work``)
+    checkpoint : the file's checkpoint (``read_checkpoint``) if the record is
+        the last one, so that the new run takes over the stepper's history;
+        None for any other record (the new run starts afresh from the state)
+    """
+
+    path: Path
+    time: float
+    record: int
+    params: Params
+    phi: np.ndarray
+    n_plus: np.ndarray
+    n_minus: np.ndarray
+    x0: np.ndarray
+    works: np.ndarray
+    checkpoint: dict[str, Any] | None
+
+    def attrs(self, params: Params, *, checkpoint_used: bool) -> dict[str, Any]:
+        """The global attributes recording this start in the new run's file.
+
+        ``continued_from`` (the origin's path), ``continued_from_time``,
+        ``continued_from_record``, ``continued_with`` ("checkpoint": the
+        stepper's history was taken over; "state": a fresh start from the
+        record's state), ``continued_changes`` (comma-separated names of the
+        Params fields that differ from the origin's, "" if none) and, for each
+        of them that the origin sets, ``continued_from_<name>`` = the origin's value.
+        """
+        changes = param_changes(self.params, params)
+        out: dict[str, Any] = {
+            "continued_from": str(self.path),
+            "continued_from_time": float(self.time),
+            "continued_from_record": int(self.record),
+            "continued_with": "checkpoint" if checkpoint_used else "state",
+            "continued_changes": ",".join(changes),
+        }
+        for name in changes:
+            value = getattr(self.params, name)
+            if value is not None:
+                out[f"continued_from_{name}"] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
+def _record_index(path: Path, times: np.ndarray, time: float, interval: float) -> int:
+    """Index of the record at ``time``; ValueError naming the nearest records otherwise."""
+    if not math.isfinite(time):
+        raise ValueError(f"the time of a record of {path} must be finite, got {time!r}")
+    i = int(np.argmin(np.abs(times - time)))
+    if abs(times[i] - time) <= TIME_MATCH * interval:
+        return i
+    j = int(np.searchsorted(times, time))
+    near = [f"t = {times[k]:.12g} (record {k})" for k in (j - 1, j) if 0 <= k < times.size]
+    span = f"its {times.size} records span t = {times[0]:.12g}..{times[-1]:.12g}"
+    raise ValueError(f"{path} has no record at t = {time:.12g}: the nearest "
+                     f"{'records are' if len(near) > 1 else 'record is'} {' and '.join(near)} "
+                     f"({span})")
+
+
+def state_at(path: str | os.PathLike, time: float | None = None) -> RunState:
+    """The state of the record at ``time`` of the run file ``path`` (default: the last).
+
+    Parameters
+    ----------
+    path : a run file (docs/dataset.md)
+    time : the time of one of its records (units of tau0), within 1e-6 record
+        intervals; None for the last record
+
+    Returns
+    -------
+    RunState with the record's phi, n_plus, n_minus (Nf,), x0 (3,), its works,
+    the file's Params and, for the last record, the file's checkpoint.
+
+    Raises
+    ------
+    FileNotFoundError, RunFileError (not a run file, or no record flushed yet),
+    ValueError naming the nearest records if no record lies at ``time``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no run file {path}")
+    # netCDF4 directly (one record is read): an xarray handle of the same file opened and
+    # closed here while the caller holds another can crash netCDF-C (seen: a segfault)
+    with _open_nc(path) as nc:
+        _check_format(nc, path)
+        nc.set_auto_mask(False)
+        missing = [n for n in ("phi", "n_plus", "n_minus", "x") if n not in nc.variables]
+        if missing:
+            raise RunFileError(f"{path} holds no record" if "phi" in missing else
+                               f"{path} is not a complete run file: missing variable(s) "
+                               f"{', '.join(missing)}")
+        params = Params.from_attrs(nc.__dict__)
+        times = np.asarray(nc["time"][:], dtype=np.float64)
+        if times.size == 0:
+            raise RunFileError(f"{path} holds no record")
+        i = times.size - 1 if time is None else _record_index(
+            path, times, float(time), params.dt * params.save_every)
+        arrays = {name: np.array(nc[name][i, :], dtype=np.float64)
+                  for name in ("phi", "n_plus", "n_minus")}
+        x0 = np.array(nc["x"][i, 0, :], dtype=np.float64)
+        works = np.zeros(2)
+        if all(name in nc.variables for name in ("active_work", "dissipated_work")):
+            works = np.array([float(nc["active_work"][i]), float(nc["dissipated_work"][i])])
+            if not np.all(np.isfinite(works)):
+                works = np.zeros(2)
+    checkpoint = None
+    if i == times.size - 1:
+        try:
+            _, checkpoint = read_checkpoint(path)
+        except RunFileError:
+            checkpoint = None  # a file written by another tool: the record's state only
+    return RunState(path=path, time=float(times[i]), record=i, params=params, works=works,
+                    x0=x0, checkpoint=checkpoint, **arrays)
+
+
+def read_attrs(path: str | os.PathLike) -> dict[str, Any]:
+    """The global attributes of a run file (netCDF4 directly, no xarray handle)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no run file {path}")
+    with _open_nc(path) as nc:
+        _check_format(nc, path)
+        return {key: nc.getncattr(key) for key in nc.ncattrs()}

@@ -2,8 +2,9 @@
 
 Every quantity is dimensionless as in the paper (docs/model.md, section 1):
 lengths by the flagellum length L, time by the motor correlation time
-tau0 = 1/(eps0 + pi0), contact forces by B/L^2. The defaults are those of
-``../shared/design/NUMERICS.md``; every field is written into the attributes
+tau0 = 1/(eps0 + pi0), contact forces by B/L^2. The defaults and why they were
+chosen are in docs/model.md (§1 and, for D and the head, §15); every field is
+written into the attributes
 of each run file, and a run can be reproduced from them alone.
 """
 
@@ -23,11 +24,17 @@ HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 BASE_CONDITIONS = ("free", "clamped")
 #: default local error tolerance of the adaptive time steps (docs/model.md §8.6)
 TOL_DEFAULT = 4e-4
+#: default motor diffusivity (units L^2 / tau0): a third of the 1e-2 that removes the
+#: second swimming mode, the largest of the values studied that keeps it (docs/model.md §15)
+D_DEFAULT = 3.33e-3
+#: default head semi-axes (units of L): R_h = 2 and l_h = 0.2 L, the head the published
+#: article draws (its Fig. 3) and a 6 um head on a 30 um flagellum (docs/model.md §15)
+HEAD_SEMI_AXES_DEFAULT = (0.1, 0.05, 0.05)
 HYDRODYNAMICS = ("nonlocal", "local")
 
 
 _FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "epsilon", "dt", "tol",
-                 "perturbation")
+                 "perturbation", "mu_a_rate", "mu_a_t0")
 
 
 class ParameterError(ValueError):
@@ -43,7 +50,8 @@ class Params:
     Sp : float
         Sperm number Sp = L (8 pi nu xi_perp / (B tau0))^(1/4), > 0. Required.
     mu_a : float
-        Activity mu_a = a rho f0 L^2 / B, >= 0. Required.
+        Activity mu_a = a rho f0 L^2 / B, >= 0. Required. With a ramp, the
+        activity until mu_a_t0 (see :meth:`mu_a_at`).
     mu : float
         Nexin stiffness mu = K a^2 L^2 / B, >= 0. Default 100.
     zeta : float
@@ -53,13 +61,16 @@ class Params:
     fbar : float
         fbar = f0 / fc, >= 0. Default 2.
     D : float
-        Motor diffusivity in units of L^2 / tau0, >= 0. Default 0.
+        Motor diffusivity in units of L^2 / tau0, >= 0. Default D_DEFAULT = 3.33e-3
+        (docs/model.md §15: it regularises the motor fronts and keeps both
+        swimming modes; 0 is the paper's Eq. (16) without diffusion).
     epsilon : float
         Slenderness a / L, in (0, 0.1]. Sets c = ln(eps^2 e), xi_perp = 1/(2 - c),
         xi_par = -1/(2 c). Default 0.005.
     head_semi_axes : tuple of 3 floats
         Semi-axes (a1 >= a2 = a3) of the prolate spheroidal head, in units of L,
-        major axis along the flagellum. Default (0.0625, 0.0375, 0.0375).
+        major axis along the flagellum. Default HEAD_SEMI_AXES_DEFAULT =
+        (0.1, 0.05, 0.05): aspect ratio R_h = 2 (published table), length 0.2 L.
 
     Numerics (docs/model.md, section 5):
 
@@ -88,6 +99,16 @@ class Params:
         Seed of the initial random perturbation, >= 0. Default 0.
     perturbation : float
         Amplitude of the initial perturbation of phi and n_pm, >= 0. Default 1e-3.
+
+    A slow ramp of the activity in time (:meth:`mu_a_at`; off by default):
+
+    mu_a_rate : float
+        d mu_a / dt from mu_a_t0 on, per tau0, finite; 0 (default) for a constant mu_a.
+    mu_a_end : float or None
+        The activity at which the ramp stops and stays, >= 0, on the side of mu_a
+        the rate goes to; required with mu_a_rate != 0, None (default) without.
+    mu_a_t0 : float
+        Time at which the ramp starts (units of tau0), >= 0. Default 0.
     """
 
     Sp: float
@@ -96,9 +117,9 @@ class Params:
     zeta: float = 0.4
     eta: float = 0.14
     fbar: float = 2.0
-    D: float = 0.0
+    D: float = D_DEFAULT
     epsilon: float = 0.005
-    head_semi_axes: tuple[float, float, float] = (0.0625, 0.0375, 0.0375)
+    head_semi_axes: tuple[float, float, float] = HEAD_SEMI_AXES_DEFAULT
     Nf: int = 101
     Nh: int = 320
     dt: float = 1e-3
@@ -109,6 +130,9 @@ class Params:
     scheme: str = "sbdf2"
     seed: int = 0
     perturbation: float = 1e-3
+    mu_a_rate: float = 0.0
+    mu_a_end: float | None = None
+    mu_a_t0: float = 0.0
 
     def __post_init__(self) -> None:
         try:
@@ -128,6 +152,8 @@ class Params:
             value = getattr(self, name)
             if isinstance(value, numbers.Real) and not isinstance(value, bool):
                 object.__setattr__(self, name, float(value))  # ints, numpy floats
+        if isinstance(self.mu_a_end, numbers.Real) and not isinstance(self.mu_a_end, bool):
+            object.__setattr__(self, "mu_a_end", float(self.mu_a_end))
         self.validate()
 
     # -- validation -----------------------------------------------------
@@ -186,6 +212,61 @@ class Params:
             )
         if not isinstance(self.scheme, str) or not self.scheme:
             raise ParameterError(f"scheme = {self.scheme!r} must be a scheme name")
+        self._validate_ramp()
+
+    def _validate_ramp(self) -> None:
+        """The ramp fields: a finite rate, an end on its side, a start time >= 0."""
+        rate, end = self.mu_a_rate, self.mu_a_end
+        for name in ("mu_a_rate", "mu_a_t0"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, float) or not math.isfinite(value):
+                raise ParameterError(f"{name} must be a finite number, got {value!r}")
+        if self.mu_a_t0 < 0.0:
+            raise ParameterError(
+                f"mu_a_t0 = {self.mu_a_t0!r} is outside its valid range [0, inf)"
+            )
+        if rate == 0.0:
+            if end is not None:
+                raise ParameterError(
+                    f"mu_a_end = {end!r} needs a ramp: give mu_a_rate != 0 (d mu_a/dt per "
+                    f"tau0), or leave mu_a_end unset"
+                )
+            return
+        if end is None:
+            raise ParameterError(
+                f"mu_a_rate = {rate!r} needs mu_a_end, the activity at which the ramp stops"
+            )
+        if isinstance(end, bool) or not isinstance(end, float) or not math.isfinite(end):
+            raise ParameterError(f"mu_a_end must be a finite number, got {end!r}")
+        if end < 0.0:
+            raise ParameterError(f"mu_a_end = {end!r} is outside its valid range [0, inf)")
+        if (end - self.mu_a) * rate <= 0.0:
+            side = "above" if rate > 0 else "below"
+            raise ParameterError(
+                f"mu_a_end = {end!r} must lie {side} mu_a = {self.mu_a!r} for mu_a_rate = "
+                f"{rate!r} (the ramp goes from mu_a to mu_a_end)"
+            )
+
+    # -- the activity in time ---------------------------------------------
+    def mu_a_at(self, t: float) -> float:
+        """The activity in force at time t (units of tau0).
+
+        mu_a(t) = mu_a + mu_a_rate max(t - mu_a_t0, 0), clipped at mu_a_end:
+        mu_a until mu_a_t0, then linear in time until it reaches mu_a_end, then
+        mu_a_end. Exactly mu_a when mu_a_rate = 0.
+        """
+        rate = self.mu_a_rate
+        if rate == 0.0:
+            return self.mu_a
+        value = self.mu_a + rate * max(float(t) - self.mu_a_t0, 0.0)
+        return min(value, self.mu_a_end) if rate > 0.0 else max(value, self.mu_a_end)
+
+    def at_time(self, t: float) -> Params:
+        """These parameters with the activity frozen at mu_a_at(t) (no ramp): ``self``
+        itself without a ramp."""
+        if self.mu_a_rate == 0.0:
+            return self
+        return self.replace(mu_a=self.mu_a_at(t), mu_a_rate=0.0, mu_a_end=None, mu_a_t0=0.0)
 
     # -- derived quantities ----------------------------------------------
     @property
@@ -219,11 +300,14 @@ class Params:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict of the fields (tuples as lists), for TOML and attributes."""
+        """Plain dict of the fields (tuples as lists), for TOML and attributes; a field
+        that is None (mu_a_end without a ramp) is left out, as TOML and netCDF have no
+        null (from_dict gives it its default back)."""
         out: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            out[f.name] = list(value) if isinstance(value, tuple) else value
+            if value is not None:
+                out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
 
     @classmethod

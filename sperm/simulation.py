@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from flowviz.contract import STATIC, TIME_SERIES
+from sperm.io import RunState
 from sperm.params import Params
 from sperm.steppers import Stepper, StepSizeError, get_scheme
 from sperm.swimmer import Swimmer
@@ -87,9 +88,18 @@ class Simulation:
     flush_every : records between flushes of the run file (>= 1).
     progress : show a tqdm progress bar (only when stderr is a terminal).
     resume : continue the existing run file ``output`` (with from_checkpoint).
-    initial : optional dict with "phi" (Nf,), "n_plus", "n_minus" (Nf,) and
-        "x0" (3,) replacing the seeded initial state of :func:`initial_state`
-        (phi's tip value is projected so that phi_s(1) = 0).
+    initial : the start instead of the seeded initial state of :func:`initial_state`:
+        a dict with "phi" (Nf,), "n_plus", "n_minus" (Nf,) and "x0" (3,) (a start
+        at t = 0; phi's tip value is projected so that phi_s(1) = 0), or a
+        :class:`sperm.io.RunState` (``sperm.io.state_at(path, time)``), the state of
+        a record of another run: the run continues from it, with these ``params``,
+        its clock starting at the record's time. From the last record of a file with
+        its checkpoint (and the same scheme) the stepper's history, controller and
+        works are taken over, so that with unchanged params the new run is the
+        uninterrupted one; from any other record it is a fresh start from that
+        state (self-consistent u^d, docs/model.md §8.3). Nf must be the origin's.
+        The new file records the start (``continued_from`` attributes,
+        docs/dataset.md).
 
     ``run(t_end)`` advances to t_end and returns the xarray Dataset of the saved
     records; ``record()`` and ``static()`` give the contract variables,
@@ -117,25 +127,38 @@ class Simulation:
         self.progress = progress
         self.swimmer = Swimmer(params)
         self.scheme = get_scheme(params.scheme)
-        if _checkpoint is not None:
-            history, sizes, controller, self.step_count, self._time = self._restore(_checkpoint)
-            self._work = np.array(_checkpoint["work"], dtype=np.float64)
-            self._last_saved: float | None = self._time
-            self._next_save = round(self._time / self.save_interval) + 1
+        #: global attributes recording a continued start (RunState.attrs), else empty
+        self.start_attrs: dict[str, Any] = {}
+        works = np.zeros(2)
+        checkpoint = _checkpoint
+        if isinstance(initial, RunState):
+            checkpoint, works = self._continuation(initial)
+        if checkpoint is not None:
+            history, sizes, controller, self.step_count, self._time = self._restore(checkpoint)
+            self._work = np.array(checkpoint["work"], dtype=np.float64)
         else:
-            y0 = initial_state(params, self.swimmer) if initial is None else self._initial(initial)
+            if initial is None:
+                y0 = initial_state(params, self.swimmer)
+            elif isinstance(initial, RunState):
+                y0 = self._initial(vars(initial))
+            else:
+                y0 = self._initial(initial)
+            self._time = initial.time if isinstance(initial, RunState) else 0.0
+            self.swimmer.set_time(self._time)
             history, sizes, controller = [(y0, self._initial_disturbance(y0))], [], [None, None]
             self.step_count = 0
-            self._time = 0.0
-            self._last_saved = None
-            self._next_save = 0
             self._work = None  # set from the first record, below
+        # a resumed run has saved its record at the current time; any other starts with one
+        self._last_saved: float | None = self._time if _checkpoint is not None else None
+        self._save_first = _checkpoint is None
+        self._next_save = self._save_index_after(self._time)
         self.stepper = Stepper(self.scheme, self.swimmer, params.dt, history, step_sizes=sizes,
                                tol=params.tol, next_step=controller[0],
-                               last_error=controller[1])
+                               last_error=controller[1], prepare=self._prepare_step)
+        self.swimmer.set_time(self._time)
         if self._work is None:
             first = self.swimmer.record(*history[0])
-            self._work = np.array([0.0, 0.0, first["active_power"], first["dissipation"]])
+            self._work = np.array([*works, first["active_power"], first["dissipation"]])
         self.output = None if output is None else Path(output)
         self._records: list[tuple[float, dict[str, np.ndarray]]] = []
         self._writer = None
@@ -144,6 +167,27 @@ class Simulation:
             self._open_writer(overwrite=overwrite, resume=resume)
 
     # -- construction ---------------------------------------------------------------
+    def _continuation(self, state: RunState) -> tuple[dict[str, Any] | None, np.ndarray]:
+        """(the checkpoint to take over or None, the works to start from) of a RunState."""
+        if state.params.Nf != self.params.Nf:
+            raise ValueError(
+                f"cannot continue {state.path} (Nf = {state.params.Nf}) with Nf = "
+                f"{self.params.Nf}: a continued run keeps the origin's grid (give Nf = "
+                f"{state.params.Nf})"
+            )
+        usable = state.checkpoint is not None and str(state.checkpoint["scheme"]) == \
+            self.params.scheme
+        self.start_attrs = state.attrs(self.params, checkpoint_used=usable)
+        return (state.checkpoint if usable else None), state.works
+
+    def _prepare_step(self, h: float) -> None:
+        """Before each attempted step of size h: the activity of its new level (a ramp)."""
+        self.swimmer.set_time(self._time + h)
+
+    def _save_index_after(self, time: float) -> int:
+        """Index k of the first save time k * save_interval after ``time``."""
+        return math.floor(time / self.save_interval + 1e-6) + 1
+
     def _initial(self, initial: dict[str, Any]) -> np.ndarray:
         nf = self.params.Nf
         out = []
@@ -226,7 +270,8 @@ class Simulation:
     def _open_writer(self, overwrite: bool = False, resume: bool = False) -> None:
         from sperm.io import RunWriter
 
-        self._writer = RunWriter(self.output, self.params, self.static(), overwrite, resume=resume)
+        self._writer = RunWriter(self.output, self.params, self.static(), overwrite, resume=resume,
+                                 attrs=self.start_attrs)
 
     # -- state ----------------------------------------------------------------------
     @property
@@ -253,9 +298,11 @@ class Simulation:
     def record(self) -> dict[str, np.ndarray]:
         """Every TIME_SERIES variable of flowviz.contract at the current state.
 
-        Swimmer.record's instantaneous variables, and the active and dissipated
-        work accumulated step by step since t = 0 (docs/model.md §8b).
+        Swimmer.record's instantaneous variables (with the activity mu_a of the
+        current time), and the active and dissipated work accumulated step by step
+        since t = 0 (docs/model.md §8b).
         """
+        self.swimmer.set_time(self.time)
         out = self.swimmer.record(self.stepper.y, self.stepper.lag)
         out["active_work"] = np.float64(self._work[0])
         out["dissipated_work"] = np.float64(self._work[1])
@@ -318,7 +365,8 @@ class Simulation:
         else:
             self._records.append((self.time, record))
         self._last_saved = self.time
-        self._next_save = round(self.time / self.save_interval) + 1
+        self._save_first = False
+        self._next_save = self._save_index_after(self.time)
         self._unflushed += 1
         if self._writer is not None and self._unflushed >= self.flush_every:
             self._writer.flush()
@@ -357,7 +405,7 @@ class Simulation:
             bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} [{elapsed}<{remaining}]",
         )
         try:
-            if self._next_save * self.save_interval <= self.time + eps:
+            if self._save_first:
                 self._save()
             with np.errstate(all="ignore"):
                 while self.time < t_end - eps:
@@ -402,10 +450,10 @@ class Simulation:
             from sperm.io import open_run
 
             return open_run(self.output)
-        return _records_dataset(self.params, self.static(), self._records)
+        return _records_dataset(self.params, self.static(), self._records, self.start_attrs)
 
 
-def _records_dataset(params: Params, static: dict[str, np.ndarray], records):
+def _records_dataset(params: Params, static: dict[str, np.ndarray], records, extra_attrs):
     """In-memory Dataset with the contract's variables, dims and attributes."""
     import xarray as xr
 
@@ -426,16 +474,17 @@ def _records_dataset(params: Params, static: dict[str, np.ndarray], records):
         "xyz": ("xyz", np.array(["x", "y", "z"])),
     }
     attrs = dict(params.to_attrs(), head_rule=HEAD_RULE, Conventions="CF-1.10",
-                 title="sperm swimmer run (in memory)")
+                 title="sperm swimmer run (in memory)", **extra_attrs)
     attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in attrs.items()}
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
 def simulate(params: Params, t_end: float, output: str | Path | None = None, **kw):
-    """Run ``params`` from its seeded initial state to ``t_end``; the saved records.
+    """Run ``params`` from its seeded initial state (or ``initial``) to ``t_end``.
 
     Keyword arguments go to :class:`Simulation` (overwrite, flush_every, progress,
-    initial). Returns the xarray Dataset of docs/dataset.md.
+    initial: e.g. ``sperm.state_at(path, time)`` to continue another run). Returns
+    the xarray Dataset of the saved records (docs/dataset.md).
     """
     return Simulation(params, output=output, **kw).run(t_end)
 

@@ -43,7 +43,7 @@ one. A k-step scheme starts with the lower-order members of its family
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
@@ -196,11 +196,15 @@ class Stepper:
         dt min(0.1, sqrt(tol)), since the first ``steps`` steps have no error
         estimate, and an O(h^2) start error stays below tol for O(1) rates).
     last_error : the controller's memory (8.3), default 1.
+    prepare : optional function called with the size h of every attempted step
+        before its rate is evaluated, so that a problem with time-dependent
+        coefficients sets those of the new level (the swimmer's ramp of mu_a).
     """
 
     def __init__(self, scheme: Scheme, problem: Problem, dt: float, history,
                  step_sizes: Sequence[float] | None = None, tol: float = 0.0,
-                 next_step: float | None = None, last_error: float | None = None) -> None:
+                 next_step: float | None = None, last_error: float | None = None,
+                 prepare: Callable[[float], None] | None = None) -> None:
         if not history:
             raise ValueError("history must hold at least the initial (y, lag) pair")
         self.scheme = scheme
@@ -220,6 +224,7 @@ class Stepper:
         self.next_step = float(next_step)
         #: error norm (in units of tol) of the last accepted estimated step, for (8.3)
         self.last_error = 1.0 if last_error is None else float(last_error)
+        self.prepare = prepare
         self.n_rejected = 0
 
     @property
@@ -253,6 +258,8 @@ class Stepper:
         y_star = _combine(extrap, ys[: len(extrap)])
         lag = _combine(extrap, lags[: len(extrap)])
         hg = gamma * h
+        if self.prepare is not None:
+            self.prepare(h)
         ydot, lag_new = self.problem.rate(y_star, y_expl, hg, lag)
         return y_expl + hg * ydot, lag_new, gamma, len(alpha)
 

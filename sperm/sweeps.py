@@ -12,6 +12,7 @@ resumed) and a run that fails is recorded, not fatal.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import math
 import os
@@ -21,17 +22,19 @@ from typing import Any
 
 import numpy as np
 
-from sperm.io import RunFileError, open_run, read_checkpoint, run_progress
+from sperm.io import RunFileError, open_run, param_changes, read_checkpoint, run_progress
 from sperm.params import ParameterError, Params
 
 __all__ = [
     "SUMMARY_NAME",
+    "dask_client",
     "is_complete",
     "resume_run",
     "run_file_name",
     "run_point",
     "run_to",
     "sweep",
+    "write_atomic",
 ]
 
 #: name of the sweep's summary file in its directory
@@ -63,10 +66,12 @@ def _check_t_end(t_end: float) -> float:
 
 
 def run_to(params: Params, path: str | os.PathLike, t_end: float, *,
-           flush_every: int | None = None, progress: bool = False, stop=None) -> str:
+           flush_every: int | None = None, progress: bool = False, stop=None,
+           initial=None) -> str:
     """Bring the run file ``path`` of ``params`` to ``t_end``; returns what was done.
 
-    ``stop`` is passed to Simulation.run (checked after every step).
+    ``stop`` is passed to Simulation.run (checked after every step); ``initial``
+    (Simulation's: a dict or a sperm.io.RunState) is the start of a fresh run.
 
     "ran": no usable file (absent, or killed before its first flush): a fresh
     run. "resumed": continued from the checkpoint of its last record.
@@ -88,11 +93,12 @@ def run_to(params: Params, path: str | os.PathLike, t_end: float, *,
             raise
         stored = checkpoint = None  # created, but killed before its first flush
     if stored is None:
-        Simulation(params, output=path, overwrite=path.exists(), **kw).run(t_end, stop).close()
+        Simulation(params, output=path, overwrite=path.exists(), initial=initial, **kw) \
+            .run(t_end, stop).close()
         return "ran"
     if stored != params:
-        diff = sorted(k for k, v in stored.to_dict().items() if params.to_dict()[k] != v)
-        raise ValueError(f"{path} is a run with other parameters ({', '.join(diff)} differ); "
+        raise ValueError(f"{path} is a run with other parameters "
+                         f"({', '.join(param_changes(stored, params))} differ); "
                          f"remove it or write elsewhere")
     if is_complete(params, run_progress(path)[1], t_end):
         return "complete"
@@ -139,6 +145,39 @@ def run_point(fields: Mapping[str, Any], path: str, t_end: float,
             if out["status"] == "ok":
                 out.update(status="failed", error=f"{type(err).__name__}: {err}")
     return out
+
+
+def _check_cluster(workers: int, retries: int) -> None:
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ParameterError(f"workers = {workers!r} must be an integer >= 1")
+    if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
+        raise ParameterError(f"retries = {retries!r} must be an integer >= 0")
+
+
+@contextlib.contextmanager
+def dask_client(workers: int = 2, scheduler: str | None = None):
+    """A dask.distributed Client: on a LocalCluster of ``workers`` processes with one
+    thread each, or on the running scheduler at ``scheduler``; closed on exit."""
+    from dask.distributed import Client, LocalCluster
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    client = Client(cluster if cluster is not None else scheduler)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def write_atomic(ds, path: Path) -> None:
+    """Write the Dataset ``ds`` to ``path`` through a temporary file and os.replace."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    ds.to_netcdf(tmp, engine="netcdf4")
+    os.replace(tmp, path)
 
 
 def _values(name: str, values: Iterable[float] | float) -> list[float]:
@@ -210,7 +249,7 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
     "failed"), ``error`` (the message of a failed run), ``action`` and
     ``t_reached``; e.g. ``ds.frequency.plot()``.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
     from tqdm.auto import tqdm
 
     from sperm import __version__
@@ -222,21 +261,13 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
     if clash:
         raise ParameterError(f"params must not contain the swept {clash}")
     Params.from_dict({"Sp": 1.0, "mu_a": 1.0, **fixed})  # unknown names fail here, early
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise ParameterError(f"workers = {workers!r} must be an integer >= 1")
-    if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
-        raise ParameterError(f"retries = {retries!r} must be an integer >= 0")
+    _check_cluster(workers, retries)
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
 
     points = [(s, m) for s in sp_values for m in mu_values]
-    cluster = None
-    if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
-    client = Client(cluster if cluster is not None else scheduler)
     results: dict[tuple[float, float], dict] = {}
-    try:
+    with dask_client(workers, scheduler) as client:
         futures = {}
         for s, m in points:
             path = str((directory / run_file_name(s, m)).resolve())
@@ -255,10 +286,6 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
                 else:
                     results[point] = fut.result()
                 bar.update(1)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
     attrs = {
         "title": "sperm (Sp, mu_a) sweep: beat metrics of each run (sperm.analyze)",
@@ -271,8 +298,5 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
         if key not in ("Sp", "mu_a"):
             attrs[key] = value
     ds = _summary(sp_values, mu_values, results, attrs)
-    target = directory / SUMMARY_NAME
-    tmp = directory / f".{SUMMARY_NAME}.tmp"
-    ds.to_netcdf(tmp, engine="netcdf4")
-    os.replace(tmp, target)
+    write_atomic(ds, directory / SUMMARY_NAME)
     return ds

@@ -173,10 +173,17 @@ class Swimmer:
     length 3 Nf + 3 (:meth:`pack`, :meth:`unpack`); x0 is the position of the
     junction x(s = 0), the head is clamped to the flagellum with its major axis
     along t(0) (head angle phi(0)), its centre at x0 - a1 t(0).
+
+    The activity in force is ``mu_a`` (params.mu_a_at of the time last given to
+    :meth:`set_time`; params.mu_a until then): the system, the motor force, the
+    powers and the records all use it.
     """
 
     def __init__(self, params: Params) -> None:
         self.params = params
+        #: the activity in force and the parameters with it frozen (Params.at_time)
+        self.mu_a = params.mu_a
+        self._active = params.at_time(params.mu_a_t0)
         nf = params.Nf
         self.nf = nf
         self.s = flagellum.grid(nf)
@@ -193,6 +200,13 @@ class Swimmer:
         self._init_head()
         self._init_banded()
         self.last_solution: Solution | None = None
+
+    def set_time(self, t: float) -> None:
+        """Use the activity of time t, params.mu_a_at(t), from now on (a ramp of mu_a)."""
+        mu_a = self.params.mu_a_at(t)
+        if mu_a != self.mu_a:
+            self.mu_a = mu_a
+            self._active = self.params.at_time(t)
 
     # -- the head ----------------------------------------------------------------
     def _init_head(self) -> None:
@@ -427,7 +441,7 @@ class Swimmer:
         t = flagellum.tangent(phi)
         n = flagellum.normal(phi)
         x = flagellum.shape(phi, x0)
-        c_active = p.mu_a * p.zeta * (n_plus + n_minus)
+        c_active = self.mu_a * p.zeta * (n_plus + n_minus)
         W = self._assemble(phi_s, self._d2(phi), c_active, gamma)
         ab = np.zeros((2 * self._l + self._u + 1, self._n_band))
         ab.flat[self._flat_dst] = W.ravel()[self._flat_src]
@@ -446,7 +460,7 @@ class Swimmer:
         else:  # clamped: v_t0 = v_n0 = phidot_0 = 0
             C, schur = None, None
         return System(
-            phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=p.mu_a * (n_plus - n_minus),
+            phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=self.mu_a * (n_plus - n_minus),
             lu=lu, piv=piv, Z=Z, C=C, schur=schur,
         )
 
@@ -613,7 +627,7 @@ class Swimmer:
         the run's active and dissipated work.
         """
         delta_dot = dynein.sliding_rate(sol.phi_dot)
-        f_m = dynein.active_force(n_plus, n_minus, dynein.sliding(phi_new), delta_dot, self.params)
+        f_m = dynein.active_force(n_plus, n_minus, dynein.sliding(phi_new), delta_dot, self._active)
         p_a = float(self.energy_weight @ (f_m * delta_dot))
         relative = flagellum.cumulative_integral(delta_dot[:, None] * sol.n, axis=0)
         p_d = float(self.w @ np.einsum("ij,ij->i", sol.f_flagellum, relative))
@@ -666,6 +680,7 @@ class Swimmer:
             "base_angular_velocity": np.float64(sol.omega),
             "bending_energy": np.float64(bending_energy(phi)),
             "active_power": np.float64(self.energy_weight @ (dynein.active_force(
-                n_plus, n_minus, dynein.sliding(phi), delta_dot, self.params) * delta_dot)),
+                n_plus, n_minus, dynein.sliding(phi), delta_dot, self._active) * delta_dot)),
             "dissipation": np.float64(dissipation),
+            "mu_a": np.float64(self.mu_a),
         }

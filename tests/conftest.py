@@ -88,6 +88,20 @@ LOW_ACTIVITY = dict(BEATING_FREE, mu_a=1749.0)
 LOW_ACTIVITY_T_END = 24.0
 
 
+#: the article's mode-2 example (Fig. 4a(ii): Sp = 4, mu_a = 11928) from rest. Nf = 61 is
+#: the coarsest grid that reaches it: at Nf = 41 the tip swings into the head during the
+#: large transient beat (t = 6.3); the transient lasts about 16 tau0 (docs/model.md §15.3)
+MODE_TWO = dict(Sp=4.0, mu_a=11928.0, Nf=61, Nh=80, dt=1e-3, save_every=20)
+MODE_TWO_T_END = 36.0
+MODE_TWO_TRANSIENT = 16.0
+
+
+@pytest.fixture(scope="session")
+def mode_two_run(tmp_path_factory):
+    """Path of the run file of the free swimmer at Sp = 4, mu_a = 11928 (Nf 61, Nh 80)."""
+    return _real_run(tmp_path_factory, "mode_two", MODE_TWO_T_END, **MODE_TWO)
+
+
 @pytest.fixture(scope="session")
 def low_activity_run(tmp_path_factory):
     """Path of the run file of the free swimmer at Sp = 4, mu_a = 1749 (Nf 41, Nh 80)."""

@@ -13,7 +13,8 @@ from scipy.integrate import quad
 
 from flowviz.contract import RunFileError
 from sperm.analysis import analyze, analyze_run
-from sperm.analysis.beat import head_path, mode_from_concavity, travelling_wave
+from sperm.analysis.beat import TRACKED_POINTS, head_path, mode_from_concavity, travelling_wave
+from sperm.analysis.metrics import tracked_path
 from sperm.analysis.energy import energy_budget, head_axial_drag, swimming_efficiency
 from sperm.analysis.pca import curvature_pca
 from sperm.cli import main
@@ -74,9 +75,12 @@ def make_run(t, phi, head_xy, energy=None, head=(0.0625, 0.0375, 0.0375), **attr
     e, p_a, p_d = energies(t) if energy is None else energy
     centre = np.zeros((n, 3))
     centre[:, :2] = head_xy
+    x = np.zeros((n, NF, 3))  # the junction (the tracked point) follows head_xy
+    x[:, :, :2] = np.asarray(head_xy)[:, None, :]
     ds = xr.Dataset(
         {
             "phi": (("time", "s"), phi),
+            "x": (("time", "s", "xyz"), x),
             "head_center": (("time", "xyz"), centre),
             "head_angle": (("time",), phi[:, 0]),
             "s_weight": (("s",), np.array(s_weight(NF))),
@@ -110,7 +114,7 @@ def test_concavity_and_mode_are_rotation_and_mirror_invariant(angle, mirror, sig
     ref = bulge_reference(bulge=sign * BULGE)
     assert abs(ref) > 10 * 1e-3
     assert hp.concavity == pytest.approx(ref, rel=2e-3)
-    assert hp.mode == (1.0 if sign > 0 else 2.0)  # BULGE < 0 bulges forward: mode 1
+    assert hp.mode == (2.0 if sign > 0 else 1.0)  # forward bulges (C > 0): mode 2
     assert hp.speed == pytest.approx(SPEED, rel=1e-5)  # ends interpolated linearly
     assert hp.amplitude == pytest.approx(2 * Y_AMP, rel=2e-3)
     direction = np.array([-math.cos(angle), -math.sin(angle)])
@@ -151,15 +155,44 @@ def test_symmetric_zigzag_has_no_mode(rng):
     assert abs(hp.concavity) < 1e-5
     assert math.isnan(hp.mode)
     noisy = path(T_RUN) + 2e-3 * rng.standard_normal((T_RUN.size, 2))
-    assert head_path(T_RUN, noisy, edges).mode == 1.0  # the mean survives the noise
+    assert head_path(T_RUN, noisy, edges).mode == 2.0  # the mean survives the noise
 
 
 def test_mode_from_concavity_thresholds():
-    assert mode_from_concavity(0.01) == 1.0
-    assert mode_from_concavity(-0.01) == 2.0
+    # the article's Fig. 4a: mode 1 bulges backward (C < 0), mode 2 forward (C > 0)
+    assert mode_from_concavity(-0.01) == 1.0
+    assert mode_from_concavity(0.01) == 2.0
     assert math.isnan(mode_from_concavity(1e-4))
     assert math.isnan(mode_from_concavity(0.01, stderr=0.005))
     assert math.isnan(mode_from_concavity(math.nan))
+
+
+def test_tracked_points_of_a_rotating_head_and_their_concavity():
+    """A head whose centre zigzags symmetrically (C = 0) while it tilts by theta =
+    Theta sin(w t), in phase with the transverse motion: at the extremes the
+    junction (a1 behind the centre, at the +a1 pole) is carried forward by
+    a1 (1 - cos theta), so its arcs bulge backward (C < 0: mode 1), the nose's
+    forward (docs/model.md §10.5). The head rotation is the range 2 Theta."""
+    t = T_RUN
+    w, a1, tilt = 2 * np.pi / PERIOD, 0.1, 0.7
+    centre = np.zeros((t.size, 3))
+    centre[:, 0] = -SPEED * t
+    centre[:, 1] = Y_AMP * np.sin(w * t)
+    theta = tilt * np.sin(w * t)
+    x = np.zeros((t.size, NF, 3))
+    x[:, 0, 0] = centre[:, 0] + a1 * np.cos(theta)
+    x[:, 0, 1] = centre[:, 1] + a1 * np.sin(theta)
+    edges = t[-1] - PERIOD * np.arange(15, -1, -1)
+    paths = {p: tracked_path(x, centre, theta, (a1, 0.05, 0.05), p) for p in TRACKED_POINTS}
+    np.testing.assert_allclose(paths["junction"], x[:, 0])
+    np.testing.assert_allclose(paths["nose"] - centre, centre - paths["junction"], atol=1e-15)
+    hp = {p: head_path(t, xy, edges, head_angle=theta) for p, xy in paths.items()}
+    assert abs(hp["center"].concavity) < 1e-5
+    assert hp["junction"].concavity < -1e-3 and hp["junction"].mode == 1.0
+    assert hp["nose"].concavity > 1e-3  # carried backward at the extremes
+    assert hp["center"].head_rotation == pytest.approx(2 * tilt, rel=1e-3)
+    with pytest.raises(ValueError, match="track"):
+        tracked_path(x, centre, theta, (a1, 0.05, 0.05), "tail")
 
 
 def test_tethered_head_uses_its_axis():
@@ -294,7 +327,8 @@ def test_analyze_synthetic_run(k, direction):
     assert m["wave_direction"] == direction
     assert m["speed"] == pytest.approx(SPEED, rel=1e-4)
     assert m["amplitude"] == pytest.approx(2 * Y_AMP, rel=2e-3)
-    assert m["mode"] == 1.0
+    assert m["mode"] == 2.0  # the junction's arcs bulge forward
+    assert m["track"] == "junction"
     assert m["concavity"] == pytest.approx(bulge_reference(), rel=5e-3)
     assert m["pca_variance"] == pytest.approx(1.0, abs=1e-12)  # a pure wave has rank two
     assert m["pca_variance_1"] == pytest.approx(0.5, abs=0.02)
@@ -364,7 +398,7 @@ def test_cli_json_and_summary(tmp_path, capsys):
     for key in ("oscillating", "period", "frequency", "frequency_hz", "amplitude", "speed",
                 "wave_direction", "mode", "pca_variance", "efficiency", "energy_residual"):
         assert key in out
-    assert out["mode"] == 1
+    assert out["mode"] == 2  # forward-bulging junction path
     assert isinstance(out["mode"], int)
     assert out["frequency_hz"] == pytest.approx(1 / (PERIOD * 0.05), rel=1e-5)
     assert main(["analyze", str(path_nc)]) == 0

@@ -69,13 +69,17 @@ def test_decay_json(run_file, capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(out) == {"axial", "transverse"}
     for fit in out.values():
-        assert {"exponent", "stderr", "r_min", "r_max"} <= set(fit)
+        assert {"exponent", "stderr", "r_min", "r_max", "amplitude", "predicted_amplitude",
+                "amplitude_ratio"} <= set(fit)
         assert fit["exponent"] == pytest.approx(-1.0, abs=1e-10)
+        # the file holds no epsilon: no centre of volume, no dipole prediction
+        assert fit["predicted_amplitude"] is None
     assert main(["decay", str(run_file), "--time", "0", "--r-min", "20"]) == 0
     text = capsys.readouterr().out
     assert "axial" in text
     assert "-1.0000" in text
     assert "[20, 1000]" in text
+    assert "no dipole prediction" in text
 
 
 def test_errors_are_one_line_with_status_2(run_file, tmp_path, capsys):

@@ -21,9 +21,12 @@ IMAGES = {
     "plot_waveforms.py": "waveforms",
     "plot_trajectories_pca.py": "trajectories_modes_pca",
     "plot_sweep_maps.py": "amplitude_frequency_speed",
+    "plot_mode_maps.py": "mode_maps",
     "plot_efficiency.py": "efficiency",
     "plot_flow_instantaneous.py": "flow_instantaneous",
     "plot_flow_mean_decay.py": "flow_mean_decay",
+    "plot_multipoles.py": "multipoles",
+    "plot_hysteresis.py": "hysteresis",
 }
 
 

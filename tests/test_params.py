@@ -86,7 +86,8 @@ def test_every_offered_head_mesh_is_valid_and_types_are_normalised():
     p = Params(Sp=np.float32(4), mu_a=1, Nf=np.int64(21), save_every=10.0, seed=np.int32(3))
     assert (type(p.Sp), type(p.mu_a), type(p.Nf), type(p.save_every), type(p.seed)) == (
         float, float, int, int, int)
-    assert p.head_semi_axes == (0.0625, 0.0375, 0.0375)
+    assert p.head_semi_axes == (0.1, 0.05, 0.05)  # R_h = 2, l_h = 0.2 L (docs/model.md §15)
+    assert p.D == 3.33e-3
 
 
 def test_derived_groups_follow_the_paper():

@@ -175,6 +175,30 @@ def test_decay_plot_exponents_and_guides(forces, exponent):
     assert "L/$\\tau_0$" in ax.get_ylabel()
 
 
+def test_decay_plot_draws_the_point_dipole_of_the_tractions():
+    """With the attribute epsilon (the centre of volume), the decay plot also draws the
+    tractions' point force dipole on each ray; for a pair of tip forces it lies on the
+    computed |u| far out (ratio of the median r^2 |u| in the legend), and it is absent
+    for a run without epsilon."""
+    ds = tip_forces_run([[-1.0, 0.4, 0.0], [1.0, -0.4, 0.0]], nf=101)
+    ds.attrs["epsilon"] = 0.005
+    fig = plot_decay(ds, time=0.0, n_r=30, fit_range=(200.0, 1000.0))
+    ax = fig.axes[0]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    for d in ("axial", "transverse"):
+        label = next(k for k in lines if k.startswith(f"{d}: point dipole"))
+        ratio = float(re.search(r"amplitude ratio (\S+)\)", label).group(1))
+        assert ratio == pytest.approx(1.0, abs=0.01)
+        data = next(ln for k, ln in lines.items() if k.startswith(f"{d}: exponent"))
+        r, y = lines[label].get_xdata(), lines[label].get_ydata()
+        assert r.min() >= 20.0 * (1 - 1e-9)
+        far = r >= 500.0
+        np.testing.assert_allclose(y[far], data.get_ydata()[-far.sum():], rtol=0.01)
+    del ds.attrs["epsilon"]
+    bare = plot_decay(ds, time=0.0, n_r=30, fit_range=(200.0, 1000.0))
+    assert not [ln for ln in bare.axes[0].get_lines() if "point dipole" in ln.get_label()]
+
+
 def test_cli_plot(stokeslet_run, tmp_path, capsys):
     import matplotlib.image
 

@@ -35,10 +35,14 @@ def test_time_convergence_of_the_nonlinear_run(hydrodynamics, scheme, order):
 
 
 def test_space_convergence_of_the_nonlinear_run():
-    """phi(t = 0.2) on Nf = 21, 41, 81 at the common points: differences fall by 4."""
+    """phi(t = 0.2) on Nf = 41, 81, 161 at the common points: differences fall by 4.
+
+    With the default motor diffusion the motors have boundary layers of width
+    sqrt(D / k) ~ 0.02 at the no-flux ends, which Nf = 21 does not resolve (observed
+    order 1.66 on 21, 41, 81; 1.78 on 41, 81, 161)."""
     p = Params(Sp=4, mu_a=5820, Nh=80, perturbation=0.2, dt=5e-4, save_every=100,
                hydrodynamics="local", tol=0.0)
-    phis = [_phi_at(p.replace(Nf=nf), 0.2)[:: (nf - 1) // 20] for nf in (21, 41, 81)]
+    phis = [_phi_at(p.replace(Nf=nf), 0.2)[:: (nf - 1) // 20] for nf in (41, 81, 161)]
     e1 = np.abs(phis[0] - phis[1]).max()
     e2 = np.abs(phis[1] - phis[2]).max()
     observed = np.log2(e1 / e2)
@@ -81,18 +85,23 @@ def test_free_swimmer_beats_and_swims_head_first(beating):
 
 
 def test_energy_budget_over_a_beat(beating):
-    """int (P_a - P_d) dt over one period equals E(end) - E(start) to 1 % of int P_a dt."""
+    """W_a - W_d over one period equals E(end) - E(start), Eq. (eq:budget), to 3 % of W_a.
+
+    The works are those the run accumulates step by step (docs/model.md §8b), so the
+    saved samples' quadrature does not enter; what remains is the O(ds^2) gap between
+    the power of the moment balance and the power on the fluid, about 2 % at Nf = 31
+    (1.11 % at Nf = 41 and 0.53 % at 61, docs/model.md §8b)."""
     late = _late(beating)
     t = late.time.values
     period = detect_period(t, late.bending_energy.values)
-    mask = t <= t[0] + period
-    t1 = t[mask]
-    pa = late.active_power.values[mask]
-    pd = late.dissipation.values[mask]
-    energy = late.bending_energy.values[mask]
-    balance = np.trapezoid(pa - pd, t1) - (energy[-1] - energy[0])
-    assert abs(balance) < 0.01 * np.trapezoid(np.abs(pa), t1), (balance, period)
-    assert np.all(pd > 0)  # dissipation is positive (Stokes flow)
+    first, last = 0, int(np.searchsorted(t, t[0] + period))
+    w_a = late.active_work.values[last] - late.active_work.values[first]
+    w_d = late.dissipated_work.values[last] - late.dissipated_work.values[first]
+    energy = late.bending_energy.values
+    balance = w_a - w_d - (energy[last] - energy[first])
+    assert w_a > 0
+    assert abs(balance) < 0.03 * w_a, (balance, w_a, period)
+    assert np.all(late.dissipation.values > 0)  # dissipation is positive (Stokes flow)
 
 
 def test_tethered_flagellum_beats_without_swimming():
@@ -203,22 +212,27 @@ def test_blow_up_stops_with_simulation_error_and_keeps_the_records(tmp_path):
 
 
 def test_flagellum_entering_the_head_stops_the_run_with_a_diagnosis():
-    """Sp = 4, mu_a = 11928 (the paper's mode-2 case, Fig. 5a(ii)), Nf = 41, Nh = 80.
+    """The contact guard on a constructed contact. A flagellum bent into slightly more
+    than a full circle (phi = 2.04 pi s) comes back behind its junction along the
+    head's axis, so its distal nodes lie inside the spheroid; one bent into 0.8 of a
+    circle does not. The model has no contact forces: the guard (Swimmer.head_contact,
+    checked after every step) stops the run with a SimulationError that names the
+    nodes and what was saved."""
+    p = Params(Sp=4, mu_a=0.0, Nf=41, Nh=80, dt=1e-3, save_every=1)
+    s = np.linspace(0.0, 1.0, p.Nf)
+    n0 = np.full(p.Nf, p.n0)
 
-    The beat folds the distal flagellum back onto the head; the model has no contact
-    forces, so the guard stops the run when a node enters the head (measured t = 5.57,
-    s = 0.85; before the guard: non-finite state at t = 5.59, docs/model.md §8.5) and
-    keeps the records saved until then. Not the paper's regular mode-2 beat: reported.
-    """
-    p = Params(Sp=4, mu_a=11928, Nf=41, Nh=80, dt=1e-3, save_every=100, perturbation=0.1)
-    sim = Simulation(p, progress=False)
-    with pytest.raises(SimulationError, match="entered the head"):
-        sim.run(6.0)
-    assert 5.0 < sim.time < 6.0, sim.time
-    phi, *_ = sim.swimmer.unpack(sim.stepper.y)
-    assert np.all(np.isfinite(sim.stepper.y))
-    assert sim.swimmer.head_contact(sim.stepper.y).size > 0
-    assert np.ptp(phi) > 2.0  # a large beat, not a numerical blow-up
-    ds = sim.dataset()
-    assert ds.sizes["time"] >= 50
-    assert np.all(np.isfinite(ds.phi.values))
+    def start(turns):
+        return {"phi": 2 * np.pi * turns * s, "n_plus": n0, "n_minus": n0, "x0": np.zeros(3)}
+
+    sim = Simulation(p, initial=start(0.8), progress=False)
+    assert sim.swimmer.head_contact(sim.stepper.y).size == 0
+    sim._check()  # no contact: no error
+    contact = Simulation(p, initial=start(1.02), progress=False).stepper.y
+    inside = sim.swimmer.head_contact(contact)
+    a1 = p.head_semi_axes[0]
+    assert inside.size > 0 and np.all(s[inside] > 1.0 - 2.0 * a1 / 1.02 - 0.05), s[inside]
+    sim.stepper.history[-1] = (contact, sim.stepper.lag)  # the step that went inside
+    with pytest.raises(SimulationError, match=r"entered the head \(\d+ nodes, s = 0\.[89].*"
+                                              r"no contact forces; nothing was saved"):
+        sim._check()

@@ -45,6 +45,33 @@ def beam_roots(equation: str, count: int) -> np.ndarray:
     return np.array(roots)
 
 
+def spheroid_factors(aspect: float, friction: str = "exact") -> tuple[float, float]:
+    """(D^n, D^Omega) of a prolate spheroid of aspect ratio a1/a2, relative to the sphere a1.
+
+    Exact: Y^A = (16/3) e^3 / (2e + (3e^2 - 1) L) and
+    Y^C = (4/3) e^3 (2 - e^2) / ((1 + e^2) L - 2e), e = (1 - 1/R_h^2)^(1/2),
+    L = ln((1 + e)/(1 - e)) (Kim & Karrila, *Microhydrodynamics*, Table 3.4).
+    "article": D^Omega from the closed form (A11) of Li et al. (2023).
+    """
+    if aspect == 1.0:
+        return 1.0, 1.0
+    e = math.sqrt(1.0 - 1.0 / aspect**2)
+    big_l = math.log((1.0 + e) / (1.0 - e))
+    y_a = (16.0 / 3.0) * e**3 / (2.0 * e + (3.0 * e * e - 1.0) * big_l)
+    y_c = (4.0 / 3.0) * e**3 * (2.0 - e * e) / ((1.0 + e * e) * big_l - 2.0 * e)
+    if friction == "article":
+        y_c = (3.0 * aspect**2 + 5.0 * aspect + 2.0) / (10.0 * aspect**3)
+    return y_a, y_c
+
+
+def article_a10(aspect: float) -> float:
+    """D^n as printed in the article, Eq. (A10)."""
+    root = math.sqrt(aspect**2 - 1.0)
+    return (8.0 / (3.0 * aspect)) * (aspect**2 - 1.0) / (
+        (2.0 * aspect**2 - 3.0) / root * math.log(aspect + root) + aspect
+    )
+
+
 class CharacteristicEquation:
     """det M(sigma) = 0 for the D = 0 linearised swimmer (docs/model.md §9.2).
 
@@ -54,16 +81,26 @@ class CharacteristicEquation:
     point, so M is analytic in sigma near it.
     """
 
-    def __init__(self, params: Params, base: str, radius: float, sigma0: complex):
+    def __init__(
+        self,
+        params: Params,
+        base: str,
+        radius: float,
+        sigma0: complex,
+        minor: float | None = None,
+        friction: str = "exact",
+    ):
         p = params
         self.p, self.base, self.radius = p, base, radius
         self.rate = p.eta + (1.0 - p.eta) * math.exp(p.fbar)
         self.gain = 2.0 * p.fbar * p.zeta * (1.0 - p.eta) * p.n0 * math.exp(p.fbar)
         sp4 = p.Sp**4
-        # Stokes drag of a sphere, F = 6 pi nu R U and T = 8 pi nu R^3 Omega, with
-        # 8 pi nu -> Sp^4 / xi_perp (docs/model.md, Eq. (1.1))
-        self.zeta_t = 6.0 * math.pi * radius * sp4 / (8.0 * math.pi * p.xi_perp)
-        self.zeta_r = 8.0 * math.pi * radius**3 * sp4 / (8.0 * math.pi * p.xi_perp)
+        # Stokes drag of the head, F = 6 pi nu a1 D^n U and T = 8 pi nu a1^3 D^Omega Omega
+        # (a sphere of radius a1: D = 1), with 8 pi nu -> Sp^4 / xi_perp (docs/model.md,
+        # Eq. (1.1)); article Eqs. (A7), (A8) with r = a1 = radius
+        d_n, d_omega = (1.0, 1.0) if minor is None else spheroid_factors(radius / minor, friction)
+        self.zeta_t = 6.0 * math.pi * radius * d_n * sp4 / (8.0 * math.pi * p.xi_perp)
+        self.zeta_r = 8.0 * math.pi * radius**3 * d_omega * sp4 / (8.0 * math.pi * p.xi_perp)
         self.m_ref = self._roots(complex(sigma0), None)
 
     def chi(self, sigma: complex) -> complex:
@@ -142,7 +179,7 @@ def test_chebyshev_collocation_is_exact_on_polynomials():
 def test_passive_beam_modes(base):
     """mu_a = mu = 0, no head: sigma = -b^4 / Sp^4 with the beam frequency equation."""
     sp = 6.0
-    params = Params(Sp=sp, mu_a=0.0, mu=0.0)
+    params = Params(D=0.0, Sp=sp, mu_a=0.0, mu=0.0)
     sigma = st.spectrum(params, head_radius=0.0, base=base).sigma
     for b in beam_roots(base, 3):
         exact = -(b**4) / sp**4
@@ -162,7 +199,7 @@ def test_passive_beam_modes(base):
     ],
 )
 def test_eigenvalues_match_exact_characteristic_equation(base, mu_a, radius):
-    params = Params(Sp=7.0, mu_a=mu_a)
+    params = Params(D=0.0, Sp=7.0, mu_a=mu_a)
     sigma = st.spectrum(params, head_radius=radius, base=base).sigma
     rate = params.eta + (1.0 - params.eta) * math.exp(params.fbar)
     # the motor relaxation sigma = -rate (end-point modes when D = 0) has no phi
@@ -173,12 +210,12 @@ def test_eigenvalues_match_exact_characteristic_equation(base, mu_a, radius):
 
 
 def test_exponential_convergence_in_collocation_points():
-    params = Params(Sp=8.0, mu_a=4000.0)
-    top = st.spectrum(params, n_cheb=48).dominant
+    params = Params(D=0.0, Sp=8.0, mu_a=4000.0)
+    top = st.spectrum(params, head_radius=st.HEAD_RADIUS, n_cheb=48).dominant
     exact = CharacteristicEquation(params, "free", st.HEAD_RADIUS, top).root(top)
     errors = {}
     for n in (8, 16, 24):
-        sigma, _ = st.LinearisedSwimmer(params, n_cheb=n).eigenvalues()
+        sigma, _ = st.LinearisedSwimmer(params, st.HEAD_RADIUS, n_cheb=n).eigenvalues()
         errors[n] = abs(nearest(sigma, exact) - exact) / abs(exact)
     # measured: 1.0e-3, 2.1e-8, 4.7e-12 (round-off floor ~1e-11)
     assert errors[16] < 1e-4 * errors[8]
@@ -208,7 +245,7 @@ def test_diffusive_motors_converge_exponentially():
 # -- the neutral mode -------------------------------------------------------
 @pytest.mark.parametrize(("base", "radius"), [("free", 0.05), ("hinged", 0.0)])
 def test_neutral_rigid_rotation_is_recognised_and_excluded(base, radius):
-    problem = st.LinearisedSwimmer(Params(Sp=8.0, mu_a=2000.0), radius, base)
+    problem = st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), radius, base)
     assert problem.has_neutral_mode
     a, b = problem.pencil()
     q0 = problem.rigid_rotation()
@@ -222,11 +259,11 @@ def test_neutral_rigid_rotation_is_recognised_and_excluded(base, radius):
     assert np.min(np.abs(deflated)) > 0.1
     for value in deflated[:10]:
         assert nearest(full, value) == pytest.approx(value, rel=1e-8)
-    assert not st.LinearisedSwimmer(Params(Sp=8.0, mu_a=2000.0), base="clamped").has_neutral_mode
+    assert not st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), base="clamped").has_neutral_mode
 
 
 def test_mode_shapes_solve_the_pencil():
-    problem = st.LinearisedSwimmer(Params(Sp=8.0, mu_a=3000.0))
+    problem = st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=3000.0))
     result = problem.spectrum(modes=True)
     assert result.modes.shape == (problem.n, result.sigma.size)
     assert np.max(np.abs(result.modes[:, 0])) == pytest.approx(1.0)
@@ -241,9 +278,9 @@ def test_mode_shapes_solve_the_pencil():
 
 # -- thresholds -------------------------------------------------------------
 def test_thresholds_are_sign_changes_and_grow_with_Sp():
-    found = [st.thresholds(Params(Sp=sp, mu_a=0.0), mu_a_max=20000.0) for sp in (4.0, 8.0, 12.0)]
+    found = [st.thresholds(Params(D=0.0, Sp=sp, mu_a=0.0), mu_a_max=20000.0) for sp in (4.0, 8.0, 12.0)]
     for t in found:
-        params = Params(Sp=t.Sp, mu_a=0.0)
+        params = Params(D=0.0, Sp=t.Sp, mu_a=0.0)
         problem = st.LinearisedSwimmer(params)
         assert (
             problem.dominant(0.99 * t.mua_hopf).real
@@ -262,8 +299,8 @@ def test_thresholds_are_sign_changes_and_grow_with_Sp():
 
 
 def test_hopf_threshold_matches_exact_characteristic_equation():
-    params = Params(Sp=8.0, mu_a=0.0)
-    mua, omega = st.hopf_threshold(params)
+    params = Params(D=0.0, Sp=8.0, mu_a=0.0)
+    mua, omega = st.hopf_threshold(params, head_radius=st.HEAD_RADIUS)
 
     def residual(x):
         eq = CharacteristicEquation(params.replace(mu_a=x[0]), "free", st.HEAD_RADIUS, 1j * x[1])
@@ -278,12 +315,12 @@ def test_hopf_threshold_matches_exact_characteristic_equation():
 
 
 def test_no_threshold_in_range_is_none():
-    t = st.thresholds(Params(Sp=8.0, mu_a=0.0), mu_a_max=500.0, n_scan=4)
+    t = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), mu_a_max=500.0, n_scan=4)
     assert t.mua_hopf is None
     assert t.mua_second is None
     assert t.omega_hopf is None
     with pytest.raises(ValueError, match="no Hopf bifurcation"):
-        st.hopf_threshold(Params(Sp=8.0, mu_a=0.0), mu_a_max=500.0)
+        st.hopf_threshold(Params(D=0.0, Sp=8.0, mu_a=0.0), mu_a_max=500.0)
 
 
 def test_stability_convenience_broadcasts():
@@ -302,7 +339,147 @@ def test_stability_convenience_broadcasts():
 )
 def test_bad_input_raises(kwargs, name):
     with pytest.raises(ParameterError, match=name):
-        st.LinearisedSwimmer(Params(Sp=8.0, mu_a=1.0), **kwargs)
+        st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=1.0), **kwargs)
+
+
+# -- the spheroidal head (article Appendix, Eqs. (A7)-(A11)) ---------------
+#: the head recommended from the fit to the published Fig. 2 (benchmarks/fit_head_fig2.py)
+FIG2_HEAD = (0.16, 0.08)
+FAST = {"n_cheb": 24, "mu_a_max": 20000.0, "n_scan": 16}
+
+
+@pytest.mark.parametrize("aspect", [1.0, 1.5, 2.0, 3.0, 6.0])
+def test_head_friction_is_the_exact_prolate_spheroid_and_eq_a10(aspect):
+    from sperm.hydro.exact import prolate_spheroid_resistance
+
+    a1 = 0.16
+    a2 = a1 / aspect
+    d_n, d_omega = st.head_friction_factors(a1, a2)
+    exact = prolate_spheroid_resistance(a1, a2)
+    assert d_n == pytest.approx(exact.transverse_force / (6.0 * math.pi * a1), rel=1e-14)
+    assert d_omega == pytest.approx(exact.transverse_torque / (8.0 * math.pi * a1**3), rel=1e-14)
+    # independent closed forms: Kim & Karrila Y^A, Y^C, and the article's Eq. (A10)
+    y_a, y_c = spheroid_factors(aspect)
+    assert d_n == pytest.approx(y_a, rel=1e-9)
+    assert d_omega == pytest.approx(y_c, rel=1e-9)
+    if aspect > 1.0:
+        assert d_n == pytest.approx(article_a10(aspect), rel=1e-12)
+    # the article's rotational factor (A11), (3 R^2 + 5 R + 2) / (10 R^3), is offered as an
+    # option; it is not the exact resistance (0.300 vs 0.376 at R_h = 2)
+    _, d_article = st.head_friction_factors(a1, a2, "article")
+    assert d_article == pytest.approx((3 * aspect**2 + 5 * aspect + 2) / (10 * aspect**3))
+    if aspect == 2.0:
+        assert d_article == pytest.approx(0.3)
+        assert d_omega == pytest.approx(0.37623, abs=1e-5)
+    # the drag entering the boundary rows, Eqs. (A7), (A8)
+    params = Params(D=0.0, Sp=6.0, mu_a=0.0)
+    zeta_t, zeta_r = st.LinearisedSwimmer(params, head_semi_axes=(a1, a2)).head_drag()
+    sp4 = params.Sp**4 / params.xi_perp
+    assert zeta_t == pytest.approx(3.0 * a1 * sp4 * y_a / 4.0, rel=1e-9)
+    assert zeta_r == pytest.approx(a1**3 * sp4 * y_c, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("mu_a", "axes", "friction"),
+    [
+        (3000.0, (0.16, 0.08), "exact"),
+        (9000.0, (0.3, 0.1), "exact"),
+        (5000.0, (0.16, 0.08), "article"),
+    ],
+)
+def test_spheroid_eigenvalues_match_exact_characteristic_equation(mu_a, axes, friction):
+    params = Params(D=0.0, Sp=7.0, mu_a=mu_a)
+    sigma = st.spectrum(params, head_semi_axes=axes, head_friction=friction).sigma
+    rate = params.eta + (1.0 - params.eta) * math.exp(params.fbar)
+    upper = sigma[(sigma.imag >= 0.0) & (np.abs(sigma + rate) > 1e-6)][:4]
+    for value in upper:
+        eq = CharacteristicEquation(params, "free", axes[0], value, axes[1], friction)
+        exact = eq.root(value)
+        assert value == pytest.approx(exact, rel=1e-9, abs=1e-9)
+
+
+def test_sphere_is_the_equal_axes_spheroid():
+    params = Params(D=0.0, Sp=8.0, mu_a=4000.0)
+    sphere = st.spectrum(params, head_radius=0.05).sigma
+    for axes in ((0.05, 0.05), (0.05, 0.05, 0.05)):
+        spheroid = st.spectrum(params, head_semi_axes=axes).sigma
+        assert np.array_equal(spheroid, sphere)
+    # the former default sphere's thresholds (docs/model.md §9.5, Sp = 8)
+    found = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), head_semi_axes=(0.05, 0.05))
+    assert found.mua_hopf == pytest.approx(1637.2, abs=0.1)
+    assert found.mua_second == pytest.approx(7429.0, abs=0.1)
+    assert found.omega_hopf == pytest.approx(4.576, abs=1e-3)
+
+
+def test_default_head_is_the_swimmers():
+    params = Params(D=0.0, Sp=8.0, mu_a=3000.0)
+    assert st.LinearisedSwimmer(params).head_semi_axes == params.head_semi_axes[:2]
+    other = params.replace(head_semi_axes=(0.2, 0.1, 0.1))
+    assert st.LinearisedSwimmer(other).head_semi_axes == (0.2, 0.1)
+    assert st.dominant_eigenvalue(other) == st.dominant_eigenvalue(
+        params, head_semi_axes=(0.2, 0.1)
+    )
+
+
+def test_large_head_approaches_the_clamped_base():
+    clamped = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), base="clamped", **FAST)
+    gaps = []
+    for a1 in (0.1, 0.5, 2.0, 8.0):
+        t = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), head_semi_axes=(a1, a1 / 2.0), **FAST)
+        gaps.append(
+            max(
+                abs(t.mua_hopf / clamped.mua_hopf - 1.0),
+                abs(t.mua_second / clamped.mua_second - 1.0),
+                abs(t.omega_hopf / clamped.omega_hopf - 1.0),
+            )
+        )
+    # measured: 0.24, 1.4e-3, 4.5e-4, 1.2e-4 (omega_hopf: the gap falls like 1 / a1)
+    assert gaps[0] > gaps[1] > gaps[2] > gaps[3]
+    assert gaps[3] < 0.35 * gaps[2]
+    assert gaps[3] < 2e-4
+
+
+@pytest.mark.parametrize(
+    ("sp", "hopf", "second"),
+    [
+        (8.0, 3.3e3, 1.1e4),
+        pytest.param(
+            12.0,
+            8.5e3,
+            None,
+            marks=pytest.mark.xfail(
+                strict=False,
+                reason="measured Hopf 6.1e3 at Sp = 12 with the fitted head (-30 %); no head "
+                "size reaches it: the clamped limit is 6.0e3 (docs/model.md §9.8)",
+            ),
+        ),
+    ],
+)
+def test_published_fig2_thresholds_at_the_fitted_head(sp, hopf, second):
+    """Li et al. (2023), Fig. 2: Hopf near 3.3e3 and second near 1.1e4 at Sp = 8 (Fig. 2a);
+    onset near 8.5e3 at Sp = 12 (Fig. 2b); R_h = 2 head of FIG2_HEAD."""
+    t = st.thresholds(Params(D=0.0, Sp=sp, mu_a=0.0), head_semi_axes=FIG2_HEAD, **FAST)
+    assert t.mua_hopf == pytest.approx(hopf, rel=0.10)
+    if second is not None:
+        assert t.mua_second == pytest.approx(second, rel=0.10)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"head_semi_axes": (0.05, 0.1)}, "head_semi_axes"),
+        ({"head_semi_axes": (0.1, -0.05)}, "head_semi_axes"),
+        ({"head_semi_axes": (0.1,)}, "head_semi_axes"),
+        ({"head_semi_axes": (0.1, 0.05, 0.04)}, "head_semi_axes"),
+        ({"head_semi_axes": (20.0, 5.0)}, "head_semi_axes"),
+        ({"head_semi_axes": "big"}, "head_semi_axes"),
+        ({"head_semi_axes": (0.1, 0.05), "head_radius": 0.05}, "head_radius"),
+        ({"head_friction": "guess"}, "head_friction"),
+    ],
+)
+def test_bad_head_raises(kwargs, name):
+    with pytest.raises(ParameterError, match=name):
+        st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=1.0), **kwargs)
 
 
 # -- command line -----------------------------------------------------------
@@ -357,4 +534,38 @@ def test_cli_bad_input_exits_2_with_one_line(capsys, args, word):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert err[0].startswith("sperm stability: error:")
+    assert word in err[0]
+
+
+def test_cli_head_semi_axes(capsys):
+    args = ["stability", "--Sp", "8", "--mu-a", "3000", "--json"]
+    assert main([*args, "--head-semi-axes", "0.16,0.08"]) == 0
+    row = json.loads(capsys.readouterr().out)[0]
+    value = st.dominant_eigenvalue(Params(Sp=8.0, mu_a=3000.0), head_semi_axes=(0.16, 0.08))
+    assert complex(row["sigma_real"], row["sigma_imag"]) == value
+    assert main([*args, "--head-radius", "0.05"]) == 0
+    row = json.loads(capsys.readouterr().out)[0]
+    value = st.dominant_eigenvalue(Params(Sp=8.0, mu_a=3000.0), head_radius=0.05)
+    assert complex(row["sigma_real"], row["sigma_imag"]) == value
+    assert main([*args]) == 0  # default: the swimmer's head
+    row = json.loads(capsys.readouterr().out)[0]
+    value = st.dominant_eigenvalue(Params(Sp=8.0, mu_a=3000.0))
+    assert complex(row["sigma_real"], row["sigma_imag"]) == value
+
+
+@pytest.mark.parametrize(
+    ("extra", "word"),
+    [
+        (["--head-semi-axes", "0.05,0.1"], "head_semi_axes"),
+        (["--head-semi-axes", "0.1"], "--head-semi-axes"),
+        (["--head-semi-axes", "0.1,x"], "--head-semi-axes"),
+        (["--head-semi-axes", "0.1,0.05", "--head-radius", "0.1"], "--head-radius"),
+        (["--head-radius", "2"], "head_radius"),
+        (["--head-friction", "guess"], "head_friction"),
+    ],
+)
+def test_cli_bad_head_exits_2(capsys, extra, word):
+    assert main(["stability", "--Sp", "8", "--mu-a", "100", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
     assert word in err[0]

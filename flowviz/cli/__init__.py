@@ -11,7 +11,7 @@ import sys
 from flowviz.cliframe import run_program
 
 #: sub-command modules, in the order shown by ``flowviz --help``
-COMMANDS = ["field", "decay", "plot", "movie", "export"]
+COMMANDS = ["field", "decay", "multipoles", "plot", "movie", "export"]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -5,7 +5,10 @@ Kinds (flowviz.plot, docs/model.md §13.1): ``instantaneous`` (streamlines over
 time, diverging colour map symmetric about zero), ``mean`` (the beat-averaged
 flow normalised by its maximum, co-moving frame) and ``decay`` (|<u>| along
 the axial and transverse rays from the flagellum tip, log-log, with r^-1 and
-r^-2 guides and fitted exponents).
+r^-2 guides, fitted exponents and the point force dipole of the tractions) and
+``multipoles`` (the stresslet D^S and the quadrupole parts K^S, K^A over the
+last two beats with their beat means, body frame; the published article's
+Fig. 10).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from flowviz.plot import KINDS
 
 def add_parser(subparsers) -> None:
     p = run_command(subparsers, "plot", __doc__,
-                    "flow figure of a run: instantaneous, vorticity, mean or decay")
+                    "flow figure of a run: instantaneous, vorticity, mean, decay or multipoles")
     p.add_argument("--kind", choices=KINDS, default="instantaneous",
                    help="figure (default instantaneous)")
     p.add_argument("-o", "--output", required=True,
@@ -47,10 +50,10 @@ def run(args: argparse.Namespace) -> int:
     options = {}
     if args.kind in ("instantaneous", "vorticity"):
         options = {"time": args.time, "frame": args.frame, "resolution": args.resolution}
-    elif args.kind == "mean":
+    elif args.kind in ("mean", "multipoles"):
         if args.time is not None:
-            raise ValueError("--time does not apply to --kind mean (a beat average)")
-        options = {"resolution": args.resolution}
+            raise ValueError(f"--time does not apply to --kind {args.kind} (over the beats)")
+        options = {"resolution": args.resolution} if args.kind == "mean" else {}
     else:
         options = {"time": args.time}
     fig = plot_flow(args.run, args.kind, **options)

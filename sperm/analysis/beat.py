@@ -22,6 +22,7 @@ import numpy as np
 __all__ = [
     "CONCAVITY_TOL",
     "STANDING_WAVE_NUMBER",
+    "TRACKED_POINTS",
     "HeadPath",
     "Wave",
     "head_path",
@@ -31,6 +32,10 @@ __all__ = [
 
 #: |concavity| below this (relative bulge of the half-beat arcs) leaves the mode undefined
 CONCAVITY_TOL = 1e-3
+#: points of the head whose path the analyses follow: the junction x(s = 0) (the
+#: published article's "head trajectory", and the default), the centre of the
+#: spheroid, and its nose (the pole opposite the junction)
+TRACKED_POINTS = ("junction", "center", "nose")
 #: |mean phase lag per unit length| (rad / L) below which the wave counts as standing
 STANDING_WAVE_NUMBER = 0.5
 
@@ -57,6 +62,9 @@ class HeadPath:
         Standard error of that mean over the arcs (NaN for fewer than two arcs).
     mode : float
         1.0 or 2.0 (see :func:`mode_from_concavity`), NaN if undefined.
+    head_rotation : float
+        Mean over beats of the range (max - min) of the head angle within the beat
+        (rad); NaN without ``head_angle``.
     """
 
     speed: float
@@ -66,6 +74,7 @@ class HeadPath:
     concavity: float
     concavity_stderr: float
     mode: float
+    head_rotation: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -102,18 +111,20 @@ def _interp(t: np.ndarray, y: np.ndarray, ti: float) -> np.ndarray:
 
 
 def mode_from_concavity(concavity: float, stderr: float = math.nan) -> float:
-    """Swimming mode from the concavity of the head path (docs/model.md §10.5).
+    """Swimming mode from the concavity of the junction's path (docs/model.md §10.5).
 
-    Mode 1 (forward-bulging half-beat arcs, concavity > 0) and mode 2 (arcs
-    bulging backward, concavity < 0): the paper's two trajectories "display
-    opposite concavity in the x-y plane". The mode is NaN if |concavity| <
+    The published article's Fig. 4a: the head path of mode 1 (Sp = 4,
+    mu_a = 1749) has its half-beat arcs bulging backward (concavity < 0), that
+    of mode 2 (mu_a = 11928) bulging forward (concavity > 0), the path being
+    that of the head-flagellum junction x(s = 0) (``TRACKED_POINTS[0]``; the
+    sign is calibrated for that point only). The mode is NaN if |concavity| <
     CONCAVITY_TOL or, when ``stderr`` is given, |concavity| < 3 stderr.
     """
     if not math.isfinite(concavity) or abs(concavity) < CONCAVITY_TOL:
         return math.nan
     if math.isfinite(stderr) and abs(concavity) < 3.0 * stderr:
         return math.nan
-    return 1.0 if concavity > 0 else 2.0
+    return 1.0 if concavity < 0 else 2.0
 
 
 def _half_beat_extremes(perp: np.ndarray, samples_per_beat: float) -> np.ndarray:
@@ -188,7 +199,8 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
     beat_edges : (m + 1,) array
         Times of the edges of m >= 1 whole beats (Periodicity.beat_edges).
     head_angle : (n,) array, optional
-        Angle of the head's major axis. For a tethered cell, and for a free one
+        Angle of the head's major axis (continuous in time, not wrapped): gives
+        ``head_rotation``. For a tethered cell, and for a free one
         without any net displacement, e_par = -(cos, sin) of its mean (the
         direction the head points in); without it, e_x.
     tethered : bool
@@ -218,7 +230,8 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
     else:
         e_par = np.array([1.0, 0.0])
     e_perp = np.array([-e_par[1], e_par[0]])
-    ranges = []
+    ranges, turns = [], []
+    angle = None if head_angle is None else np.asarray(head_angle, dtype=np.float64)
     for (a, b), d in zip(itertools.pairwise(edges), chords, strict=True):
         # each beat in the frame of its own chord, so a slowly turning path is measured
         # across its local direction; the global frame for a cell that does not swim
@@ -226,6 +239,9 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
         normal = np.array([-d[1], d[0]]) / length if swims and length > 0 else e_perp
         p = _window_samples(t, xy, a, b)[1] @ normal
         ranges.append(float(p.max() - p.min()))
+        if angle is not None:
+            theta = _window_samples(t, angle, a, b)[1]
+            turns.append(float(theta.max() - theta.min()))
     concavity = stderr = math.nan
     if swims:
         tt, seg = _window_samples(t, xy, edges[0], edges[-1])
@@ -245,6 +261,7 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
         concavity=concavity,
         concavity_stderr=stderr,
         mode=mode_from_concavity(concavity, stderr),
+        head_rotation=float(np.mean(turns)) if turns else math.nan,
     )
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from flowviz.contract import RunFileError, check_run
 from flowviz.periodic import Periodicity, periodicity
-from sperm.analysis.beat import HeadPath, Wave, head_path, travelling_wave
+from sperm.analysis.beat import TRACKED_POINTS, HeadPath, Wave, head_path, travelling_wave
 from sperm.analysis.energy import (
     EnergyBudget,
     energy_budget,
@@ -27,11 +27,13 @@ from sperm.analysis.energy import (
 )
 from sperm.analysis.pca import CurvaturePCA, curvature_pca
 
-__all__ = ["ANALYSIS_VARIABLES", "DEFAULT_TAU0", "RunAnalysis", "analyze", "analyze_run"]
+__all__ = ["ANALYSIS_VARIABLES", "DEFAULT_TAU0", "RunAnalysis", "analyze", "analyze_run",
+           "tracked_path"]
 
 #: contract variables the analyses read
 ANALYSIS_VARIABLES = (
     "phi",
+    "x",
     "head_center",
     "head_angle",
     "s_weight",
@@ -58,6 +60,15 @@ class RunAnalysis:
     pca: CurvaturePCA | None
     energy: EnergyBudget | None
     head_drag: float
+    track: str = TRACKED_POINTS[0]
+    #: the junction's path, from which the mode is read (the same object as
+    #: ``head`` when track = "junction")
+    junction: HeadPath | None = None
+
+    @property
+    def mode(self) -> float:
+        """Swimming mode 1 or 2 from the concavity of the junction's path (NaN if undefined)."""
+        return self.junction.mode if self.junction is not None else math.nan
 
     @property
     def efficiency(self) -> float:
@@ -89,8 +100,11 @@ class RunAnalysis:
             "speed": h.speed if h else nan,
             "wave_direction": w.direction if w else "none",
             "wave_number": w.wave_number if w else nan,
-            "mode": h.mode if h else nan,
+            "mode": self.mode,
             "concavity": h.concavity if h else nan,
+            "concavity_stderr": h.concavity_stderr if h else nan,
+            "head_rotation": h.head_rotation if h else nan,
+            "track": self.track,
             "pca_variance": float(var[0] + var[1]),
             "pca_variance_1": float(var[0]),
             "pca_variance_2": float(var[1]),
@@ -123,8 +137,40 @@ def _attr(ds, name: str, source: str):
     return ds.attrs[name]
 
 
+def tracked_path(x, head_center, head_angle, semi_axes, track: str) -> np.ndarray:
+    """Path of the tracked point of the head (docs/model.md §10.5).
+
+    Parameters
+    ----------
+    x : (n, Nf, 3) float array
+        Centreline positions; the junction is x[:, 0].
+    head_center : (n, 3) float array
+    head_angle : (n,) float array
+        Angle of the head's major axis with e_x; the junction sits at the +a1
+        pole of the body frame, the nose at the -a1 pole.
+    semi_axes : sequence of 3 floats
+        The head's semi-axes (a1 first).
+    track : str
+        One of TRACKED_POINTS: "junction", "center" or "nose".
+
+    Returns
+    -------
+    (n, 3) float array
+    """
+    if track == "junction":
+        return np.asarray(x)[:, 0, :]
+    if track == "center":
+        return np.asarray(head_center)
+    if track == "nose":
+        a1 = float(np.asarray(semi_axes, dtype=np.float64)[0])
+        axis = np.stack([np.cos(head_angle), np.sin(head_angle), np.zeros_like(head_angle)], 1)
+        return np.asarray(head_center) - a1 * axis
+    raise ValueError(f"track = {track!r} is not one of {TRACKED_POINTS}")
+
+
 def analyze_run(
-    source, *, tau0: float = DEFAULT_TAU0, transient: float | None = None
+    source, *, tau0: float = DEFAULT_TAU0, transient: float | None = None,
+    track: str = TRACKED_POINTS[0],
 ) -> RunAnalysis:
     """All the analyses of a run (docs/model.md §10).
 
@@ -136,6 +182,10 @@ def analyze_run(
     transient : float or None
         Time (units of tau0) discarded at the start; None finds the transient
         automatically (flowviz.periodic; docs/model.md §10.1).
+    track : str
+        The point of the head whose path gives the speed, amplitude and
+        concavity: one of TRACKED_POINTS, default "junction" (the article's head
+        trajectory). The mode is always read from the junction's path.
 
     Raises
     ------
@@ -146,6 +196,8 @@ def analyze_run(
         math.isfinite(tau0) and tau0 > 0
     ):
         raise ValueError(f"tau0 = {tau0!r} must be a positive number of seconds")
+    if track not in TRACKED_POINTS:
+        raise ValueError(f"track = {track!r} is not one of {TRACKED_POINTS}")
     ds, name = _open(source)
     check_run(ds, need=ANALYSIS_VARIABLES, source=name)
     base = str(ds.attrs.get("base", "free"))
@@ -162,7 +214,7 @@ def analyze_run(
         t0 = float(t[0]) if t.size else math.nan
         t1 = float(t[-1]) if t.size else math.nan
         beat = Periodicity(math.nan, False, reason, t0, t1, 0, math.nan, math.nan)
-        return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag)
+        return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag, track)
 
     if t.size < 3:
         return fail("too short")
@@ -177,11 +229,18 @@ def analyze_run(
     kappa = curvature(arrays["phi"])
     beat = periodicity(t, kappa, transient=transient)
     if not beat.oscillating:
-        return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag)
+        return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag, track)
     edges = beat.beat_edges
-    head = head_path(
-        t, arrays["head_center"], edges, head_angle=arrays["head_angle"], tethered=base == "clamped"
-    )
+    semi_axes = ds.attrs.get("head_semi_axes", (0.0, 0.0, 0.0))
+
+    def path_of(point: str) -> HeadPath:
+        xy = tracked_path(arrays["x"], arrays["head_center"], arrays["head_angle"], semi_axes,
+                          point)
+        return head_path(t, xy, edges, head_angle=arrays["head_angle"],
+                         tethered=base == "clamped")
+
+    head = path_of(track)
+    junction = head if track == "junction" else path_of("junction")
     s = np.asarray(ds["s"].values, dtype=np.float64)
     wave = travelling_wave(t, kappa, s, beat.period, edges[0], edges[-1])
     inside = (t >= edges[0]) & (t <= edges[-1])
@@ -196,19 +255,22 @@ def analyze_run(
         t, arrays["bending_energy"], arrays["active_power"], arrays["dissipation"], edges,
         **works,
     )
-    return RunAnalysis(beat, float(tau0), head, wave, pca, energy, head_drag)
+    return RunAnalysis(beat, float(tau0), head, wave, pca, energy, head_drag, track, junction)
 
 
-def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = None) -> dict:
+def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = None,
+            track: str = TRACKED_POINTS[0]) -> dict:
     """The paper's metrics of a run as a flat dict (docs/model.md §10).
 
     Keys: oscillating (bool), reason (str), period, frequency (1/tau0 units),
     frequency_hz, tau0 (s), n_beats, t_start, t_end (the whole beats analysed),
     amplitude, amplitude_max, speed, wave_direction (str), wave_number, mode
-    (1.0, 2.0 or NaN), concavity, pca_variance (fraction captured by the first
+    (1.0, 2.0 or NaN, from the junction's path), concavity, concavity_stderr,
+    head_rotation (range of the head angle over a beat, rad), track (the
+    point whose path gives amplitude, speed and concavity), pca_variance (fraction captured by the first
     two PCA modes), pca_variance_1, pca_variance_2, efficiency, energy_residual,
     energy_closure, active_work, dissipated_work (per beat), head_drag (C_f).
     Never raises on a run that does not oscillate (oscillating = False, NaN
     metrics); see :func:`analyze_run` for the parameters and errors.
     """
-    return analyze_run(source, tau0=tau0, transient=transient).summary()
+    return analyze_run(source, tau0=tau0, transient=transient, track=track).summary()

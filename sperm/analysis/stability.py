@@ -1,10 +1,11 @@
 """Linear stability of the straight swimmer (paper section III A; docs/model.md §9).
 
 About the straight, quiescent state phi = 0, n_pm = n0 (``Params.n0``),
-T = N = 0, with local drag (resistive force theory) and a spherical head of
-radius R attached at its surface (centre a distance R behind the junction,
-along -t), perturbations phi = Phi(s) e^{sigma t}, N, nbar = n+ - n- obey the
-linearised Eqs. (eq:norbal), (eq:mombal), (eq:active) and (eq:dynein)
+T = N = 0, with local drag (resistive force theory) and a prolate spheroidal
+head of semi-axes (a1, a2, a2), its major axis along the flagellum and attached
+at its pole (centre a distance a1 behind the junction, along -t; the sphere is
+a1 = a2; article Appendix, Eqs. (A7)-(A11)), perturbations phi = Phi(s) e^{sigma t},
+N, nbar = n+ - n- obey the linearised Eqs. (eq:norbal), (eq:mombal), (eq:active) and (eq:dynein)
 (the tension decouples at this order; docs/model.md §9.1):
 
     N_ss                                    = Sp^4 sigma phi,
@@ -24,10 +25,14 @@ M(1) = phi_s(1) = 0; at the base
 - ``"clamped"``: phi(0) = 0 and v_n(0) = N_s(0)/Sp^4 = 0;
 - ``"hinged"``:  N_s(0) = 0 and M(0) = int_0^1 N ds = 0;
 - ``"free"``:    the head's normal force and torque balances, Eqs. (eq:BC1),
-  (eq:BC2) with Stokes drag,
-  N(0) = zeta_t (N_s(0)/Sp^4 - R sigma phi(0)) and
-  R N(0) + int_0^1 N ds = zeta_r sigma phi(0),
-  zeta_t = (Sp^4/xi_perp) 6 pi R / (8 pi), zeta_r = (Sp^4/xi_perp) 8 pi R^3 / (8 pi);
+  (eq:BC2) with Stokes drag (article Eqs. (A7), (A8) with r = a1),
+  N(0) = zeta_t (N_s(0)/Sp^4 - a1 sigma phi(0)) and
+  a1 N(0) + int_0^1 N ds = zeta_r sigma phi(0),
+  zeta_t = 3 a1 Sp^4 D^n / (4 xi_perp), zeta_r = a1^3 Sp^4 D^Omega / xi_perp,
+  with D^n, D^Omega the spheroid's friction factors for translation normal to
+  its axis and rotation about a minor axis, relative to the sphere of radius a1
+  (6 pi a1 and 8 pi a1^3; :func:`head_friction_factors`: Eq. (A10), which is
+  exact, and the exact D^Omega or the article's closed form (A11));
 
 and, if D > 0, nbar_s = 0 at both ends. The fields are collocated at n Chebyshev
 points of [0, 1]; the boundary conditions replace the end-point rows of the
@@ -56,6 +61,7 @@ from sperm.params import ParameterError, Params
 
 __all__ = [
     "BASES",
+    "HEAD_FRICTION",
     "HEAD_RADIUS",
     "MU_A_MAX",
     "N_CHEB",
@@ -66,6 +72,7 @@ __all__ = [
     "Thresholds",
     "chebyshev_collocation",
     "dominant_eigenvalue",
+    "head_friction_factors",
     "hopf_threshold",
     "spectrum",
     "stability",
@@ -74,8 +81,14 @@ __all__ = [
 
 #: base conditions of the linearised problem
 BASES = ("free", "clamped", "hinged")
-#: default sphere radius of the head, in units of L
+#: the sphere radius of the package's former default head, in units of L (the
+#: default head is now ``Params.head_semi_axes``; ``head_radius=HEAD_RADIUS``
+#: selects this sphere)
 HEAD_RADIUS = 0.05
+#: largest head semi-axis accepted, in units of L (large heads approach the clamped base)
+HEAD_SIZE_MAX = 10.0
+#: forms of the head's rotational friction factor D^Omega (:func:`head_friction_factors`)
+HEAD_FRICTION = ("exact", "article")
 #: default number of Chebyshev collocation points (eigenvalues converged to ~1e-10)
 N_CHEB = 32
 #: default upper end of the mu_a range searched for thresholds
@@ -132,18 +145,96 @@ def chebyshev_collocation(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     return out
 
 
-def _check_inputs(params: Params, head_radius: float, base: str, n_cheb: int) -> None:
+def head_friction_factors(a1: float, a2: float, form: str = "exact") -> tuple[float, float]:
+    """Friction factors (D^n, D^Omega) of a prolate spheroidal head, article Eqs. (A10), (A11).
+
+    The spheroid of semi-axes (a1, a2, a2), a1 >= a2 > 0 and aspect ratio
+    R_h = a1 / a2, translating normal to its axis feels the force 6 pi nu a1 D^n V
+    and rotating about a minor axis the torque (about its centre)
+    8 pi nu a1^3 D^Omega Omega: the factors are relative to the sphere of radius
+    a1 (the semi-major axis r of Eqs. (A7), (A8)); both are 1 for the sphere.
+
+    Parameters
+    ----------
+    a1, a2 : float
+        Semi-major and semi-minor axes, a1 >= a2 > 0 (any common unit).
+    form : {"exact", "article"}
+        ``"exact"``: both factors from the exact resistances of
+        :func:`sperm.hydro.exact.prolate_spheroid_resistance` (Y^A and Y^C of
+        Kim & Karrila, Table 3.4); the same head as the package's boundary-integral
+        simulations. ``"article"``: D^n from the same exact resistance (Eq. (A10)
+        is exact) and D^Omega from the article's closed form (A11),
+        (3 R_h^2 + 5 R_h + 2) / (10 R_h^3), which is not the exact rotational
+        resistance (0.300 against 0.376 at R_h = 2).
+
+    Returns
+    -------
+    (D_n, D_Omega) : tuple of float
+    """
+    if form not in HEAD_FRICTION:
+        raise ParameterError(f"head_friction = {form!r} is not one of {HEAD_FRICTION}")
+    exact = prolate_spheroid_resistance(a1, a2)
+    d_n = exact.transverse_force / (6.0 * math.pi * a1)
+    if form == "exact":
+        d_omega = exact.transverse_torque / (8.0 * math.pi * a1**3)
+    else:
+        aspect = a1 / a2
+        d_omega = (3.0 * aspect**2 + 5.0 * aspect + 2.0) / (10.0 * aspect**3)
+    return d_n, d_omega
+
+
+def _is_number(value) -> bool:
+    return (
+        not isinstance(value, bool)
+        and isinstance(value, int | float | np.floating | np.integer)
+        and math.isfinite(value)
+    )
+
+
+def _resolve_head(
+    params: Params, head_radius: float | None, head_semi_axes
+) -> tuple[float, float]:
+    """(a1, a2) of the head: a sphere of ``head_radius``, ``head_semi_axes``, or the swimmer's.
+
+    (0, 0) means no head (free-free ends; ``head_radius=0``).
+    """
+    if head_radius is not None and head_semi_axes is not None:
+        raise ParameterError("give head_radius (a sphere) or head_semi_axes, not both")
+    if head_radius is not None:
+        if not _is_number(head_radius) or not 0.0 <= head_radius <= 1.0:
+            raise ParameterError(
+                f"head_radius = {head_radius!r} is outside its valid range [0, 1]"
+            )
+        return float(head_radius), float(head_radius)
+    axes = params.head_semi_axes if head_semi_axes is None else head_semi_axes
+    try:
+        values = tuple(axes)
+    except TypeError:
+        values = ()
+    if len(values) not in (2, 3) or not all(_is_number(v) for v in values):
+        raise ParameterError(
+            f"head_semi_axes = {axes!r} must be 2 or 3 finite numbers (a1, a2[, a2]) in units of L"
+        )
+    a1, a2 = float(values[0]), float(values[1])
+    if len(values) == 3 and abs(float(values[2]) - a2) > 1e-12 * abs(a2):
+        raise ParameterError(
+            f"head_semi_axes = {axes!r} must describe a prolate spheroid (a1, a2, a3 = a2)"
+        )
+    if not 0.0 < a2 <= a1 <= HEAD_SIZE_MAX:
+        raise ParameterError(
+            f"head_semi_axes = {axes!r} is outside its valid range "
+            f"0 < a2 <= a1 <= {HEAD_SIZE_MAX:g} (units of L)"
+        )
+    return a1, a2
+
+
+def _check_inputs(params: Params, base: str, n_cheb: int, head_friction: str) -> None:
     if not isinstance(params, Params):
         raise ParameterError(f"params must be a sperm.Params, got {type(params).__name__}")
     if base not in BASES:
         raise ParameterError(f"base = {base!r} is not one of {BASES}")
-    if (
-        isinstance(head_radius, bool)
-        or not isinstance(head_radius, int | float | np.floating | np.integer)
-        or not math.isfinite(head_radius)
-        or not 0.0 <= head_radius <= 1.0
-    ):
-        raise ParameterError(f"head_radius = {head_radius!r} is outside its valid range [0, 1]")
+    if head_friction not in HEAD_FRICTION:
+        raise ParameterError(f"head_friction = {head_friction!r} is not one of {HEAD_FRICTION}")
     if (
         isinstance(n_cheb, bool)
         or not isinstance(n_cheb, int | np.integer)
@@ -199,27 +290,43 @@ class LinearisedSwimmer:
     ``params.mu_a`` is the default activity; every other field of ``params``
     that enters the linear problem is used (Sp, mu, zeta, eta, fbar, D, epsilon).
 
+    The head (``base="free"`` only) is a prolate spheroid of semi-axes
+    (a1, a2, a2), major axis along the flagellum, attached at its pole
+    (article Appendix, Eqs. (A7)-(A11)); by default the swimmer's own
+    ``params.head_semi_axes``, so that the linear problem and the simulations
+    describe the same swimmer.
+
     Parameters
     ----------
     params : Params
-    head_radius : float
-        Radius R of the spherical head in units of L, in [0, 1] (0: no head,
-        free ends). Used only for ``base="free"``. Default 0.05.
+    head_radius : float, optional
+        A spherical head of this radius in units of L, in [0, 1] (0: no head,
+        free-free ends); not with ``head_semi_axes``.
     base : {"free", "clamped", "hinged"}
     n_cheb : int
         Number of collocation points, in [8, 512]. Default 32.
+    head_semi_axes : sequence of 2 or 3 floats, optional
+        (a1, a2) or (a1, a2, a2) in units of L, 0 < a2 <= a1 <= HEAD_SIZE_MAX.
+        Default ``params.head_semi_axes`` (unless ``head_radius`` is given).
+    head_friction : {"exact", "article"}
+        Form of the rotational friction factor (:func:`head_friction_factors`).
+        Default "exact".
     """
 
     def __init__(
         self,
         params: Params,
-        head_radius: float = HEAD_RADIUS,
+        head_radius: float | None = None,
         base: str = "free",
         n_cheb: int = N_CHEB,
+        *,
+        head_semi_axes=None,
+        head_friction: str = "exact",
     ) -> None:
-        _check_inputs(params, head_radius, base, n_cheb)
+        _check_inputs(params, base, n_cheb, head_friction)
         self.params = params
-        self.head_radius = float(head_radius)
+        self.head_semi_axes = _resolve_head(params, head_radius, head_semi_axes)
+        self.head_friction = head_friction
         self.base = base
         self.n = n = int(n_cheb)
         s, d1, d2, w = chebyshev_collocation(n)
@@ -274,7 +381,7 @@ class LinearisedSwimmer:
             bc[n] = (row(normal=w), none)
         else:
             zeta_t, zeta_r = self.head_drag()
-            r = self.head_radius
+            r = self.head_semi_axes[0]  # junction -> centre (Eqs. (A7), (A8))
             bc[0] = (row(normal=e0 - (zeta_t / sp4) * d1[0]), row(phi=-zeta_t * r * e0))
             bc[n] = (row(normal=r * e0 + w), row(phi=zeta_r * e0))
         if p.D > 0.0:
@@ -287,20 +394,30 @@ class LinearisedSwimmer:
         self._check: LinearisedSwimmer | None = None
 
     # -- the pencil -----------------------------------------------------
-    def head_drag(self) -> tuple[float, float]:
-        """(zeta_t, zeta_r): Stokes drag of the spherical head in the swimmer's units.
+    @property
+    def head_radius(self) -> float:
+        """The semi-major axis a1 of the head (its radius for a sphere), units of L."""
+        return self.head_semi_axes[0]
 
-        The head's force on the fluid is zeta_t V and its torque about its centre
-        zeta_r Omega, with zeta_t = (Sp^4/xi_perp) 6 pi R / (8 pi) and
-        zeta_r = (Sp^4/xi_perp) 8 pi R^3 / (8 pi) (Eq. (eq:noslip) with the units of
-        docs/model.md §1; 6 pi R and 8 pi R^3 from sperm.hydro.exact). Zero if R = 0.
+    def head_drag(self) -> tuple[float, float]:
+        """(zeta_t, zeta_r): Stokes drag of the head in the swimmer's units.
+
+        The head's force on the fluid is zeta_t V normal to its axis and its
+        torque about its centre zeta_r Omega, with (article Eqs. (A7), (A8),
+        8 pi nu -> Sp^4/xi_perp as in docs/model.md §1)
+
+            zeta_t = (Sp^4/xi_perp) 6 pi a1 D^n / (8 pi) = 3 a1 Sp^4 D^n / (4 xi_perp),
+            zeta_r = (Sp^4/xi_perp) 8 pi a1^3 D^Omega / (8 pi) = a1^3 Sp^4 D^Omega / xi_perp,
+
+        D^n, D^Omega from :func:`head_friction_factors` (both 1 for a sphere).
+        Zero without a head (a1 = 0).
         """
-        r = self.head_radius
-        if r == 0.0:
+        a1, a2 = self.head_semi_axes
+        if a1 == 0.0:
             return 0.0, 0.0
-        sphere = prolate_spheroid_resistance(r, r)
-        scale = self.params.Sp**4 / (self.params.xi_perp * 8.0 * math.pi)
-        return scale * sphere.transverse_force, scale * sphere.transverse_torque
+        d_n, d_omega = head_friction_factors(a1, a2, self.head_friction)
+        scale = self.params.Sp**4 / self.params.xi_perp
+        return 0.75 * a1 * d_n * scale, a1**3 * d_omega * scale
 
     def rigid_rotation(self) -> np.ndarray:
         """The neutral mode q0: phi = 1, N = nbar = 0 (free and hinged bases only)."""
@@ -384,7 +501,12 @@ class LinearisedSwimmer:
         sigma, shapes = self.eigenvalues(mu_a, modes)
         if self._check is None:
             self._check = LinearisedSwimmer(
-                self.params, self.head_radius, self.base, self.n + N_CHECK_EXTRA
+                self.params,
+                base=self.base,
+                n_cheb=self.n + N_CHECK_EXTRA,
+                head_semi_axes=self.head_semi_axes if self.head_radius > 0.0 else None,
+                head_radius=0.0 if self.head_radius == 0.0 else None,
+                head_friction=self.head_friction,
             )
         reference, _ = self._check.eigenvalues(mu_a)
         drift = np.abs(sigma[:, None] - reference[None, :]).min(axis=1, initial=np.inf)
@@ -507,49 +629,83 @@ class Thresholds:
 
 
 # -- functional interface ---------------------------------------------------
+_HEAD_DOC = """
+    The head (free base): ``head_radius`` (a sphere), ``head_semi_axes``
+    ((a1, a2[, a2]), a prolate spheroid attached at its pole) or by default
+    ``params.head_semi_axes``; ``head_friction`` as in
+    :class:`LinearisedSwimmer`."""
+
+
 def spectrum(
     params: Params,
-    head_radius: float = HEAD_RADIUS,
+    head_radius: float | None = None,
     base: str = "free",
     n_cheb: int = N_CHEB,
     modes: bool = False,
+    *,
+    head_semi_axes=None,
+    head_friction: str = "exact",
 ) -> Spectrum:
     """Spectrum of the straight swimmer at ``params`` (:meth:`LinearisedSwimmer.spectrum`)."""
-    return LinearisedSwimmer(params, head_radius, base, n_cheb).spectrum(modes=modes)
+    return LinearisedSwimmer(
+        params, head_radius, base, n_cheb, head_semi_axes=head_semi_axes,
+        head_friction=head_friction,
+    ).spectrum(modes=modes)
 
 
 def dominant_eigenvalue(
-    params: Params, head_radius: float = HEAD_RADIUS, base: str = "free", n_cheb: int = N_CHEB
+    params: Params,
+    head_radius: float | None = None,
+    base: str = "free",
+    n_cheb: int = N_CHEB,
+    *,
+    head_semi_axes=None,
+    head_friction: str = "exact",
 ) -> complex:
     """The eigenvalue of largest real part at ``params`` (Im >= 0 for a complex pair)."""
-    return LinearisedSwimmer(params, head_radius, base, n_cheb).dominant()
+    return LinearisedSwimmer(
+        params, head_radius, base, n_cheb, head_semi_axes=head_semi_axes,
+        head_friction=head_friction,
+    ).dominant()
 
 
 def thresholds(
     params: Params,
-    head_radius: float = HEAD_RADIUS,
+    head_radius: float | None = None,
     base: str = "free",
     n_cheb: int = N_CHEB,
     mu_a_max: float = MU_A_MAX,
     n_scan: int = N_SCAN,
+    *,
+    head_semi_axes=None,
+    head_friction: str = "exact",
 ) -> Thresholds:
     """Hopf and second thresholds in mu_a at ``params.Sp`` (``params.mu_a`` is not used)."""
-    return LinearisedSwimmer(params, head_radius, base, n_cheb).thresholds(mu_a_max, n_scan)
+    return LinearisedSwimmer(
+        params, head_radius, base, n_cheb, head_semi_axes=head_semi_axes,
+        head_friction=head_friction,
+    ).thresholds(mu_a_max, n_scan)
 
 
 def hopf_threshold(
     params: Params,
-    head_radius: float = HEAD_RADIUS,
+    head_radius: float | None = None,
     base: str = "free",
     n_cheb: int = N_CHEB,
     mu_a_max: float = MU_A_MAX,
+    *,
+    head_semi_axes=None,
+    head_friction: str = "exact",
 ) -> tuple[float, float]:
     """(mua_hopf, omega_hopf) at ``params`` (its mu_a not used); ValueError if none.
 
     The straight state is linearly stable for mu_a < mua_hopf and oscillates with
     angular frequency omega_hopf (units 1/tau0) just above it.
     """
-    found = thresholds(params, head_radius, base, n_cheb, mu_a_max)
+    found = thresholds(
+        params, head_radius, base, n_cheb, mu_a_max, head_semi_axes=head_semi_axes,
+        head_friction=head_friction,
+    )
     if found.mua_hopf is None:
         raise ValueError(
             f"no Hopf bifurcation for mu_a in [0, mu_a_max = {mu_a_max:g}] at Sp = {params.Sp:g}"
@@ -561,7 +717,9 @@ def stability(
     Sp: float | np.ndarray,
     mu_a: float | np.ndarray,
     *,
-    head_radius: float = HEAD_RADIUS,
+    head_radius: float | None = None,
+    head_semi_axes=None,
+    head_friction: str = "exact",
     base: str = "free",
     n_cheb: int = N_CHEB,
     **model: float,
@@ -569,8 +727,8 @@ def stability(
     """Dominant eigenvalue sigma(Sp, mu_a) on the broadcast grid of ``Sp`` and ``mu_a``.
 
     ``model`` sets other fields of sperm.Params (mu, zeta, eta, fbar, D,
-    epsilon). Returns a complex array of the broadcast shape (Im >= 0 for a
-    complex pair).
+    epsilon, head_semi_axes is a keyword of its own). Returns a complex array of
+    the broadcast shape (Im >= 0 for a complex pair).
     """
     sp_b, mu_b = np.broadcast_arrays(np.asarray(Sp, dtype=float), np.asarray(mu_a, dtype=float))
     out = np.empty(sp_b.shape, dtype=complex)
@@ -579,6 +737,13 @@ def stability(
         sp = float(sp_b[index])
         if sp not in problems:
             params = Params(Sp=sp, mu_a=float(mu_b[index]), **model)
-            problems[sp] = LinearisedSwimmer(params, head_radius, base, n_cheb)
+            problems[sp] = LinearisedSwimmer(
+                params, head_radius, base, n_cheb, head_semi_axes=head_semi_axes,
+                head_friction=head_friction,
+            )
         out[index] = problems[sp].dominant(float(mu_b[index]))
     return out
+
+
+for _f in (spectrum, dominant_eigenvalue, thresholds, hopf_threshold, stability):
+    _f.__doc__ += _HEAD_DOC

@@ -7,10 +7,11 @@ names the option, so that the command prints one line and exits with status 2.
 from __future__ import annotations
 
 import math
+import os
 
 from sperm.params import ParameterError
 
-__all__ = ["MAX_LIST_LENGTH", "parse_float", "parse_list"]
+__all__ = ["MAX_LIST_LENGTH", "parse_float", "parse_list", "parse_origin"]
 
 #: longest list that ``start:stop:step`` may expand to
 MAX_LIST_LENGTH = 100_000
@@ -58,3 +59,21 @@ def parse_list(text: str, name: str) -> list[float]:
     if any(not item.strip() for item in items):
         raise ParameterError(f"{name}: {text!r} has an empty entry; give a,b,c")
     return [parse_float(item, name) for item in items]
+
+
+def parse_origin(text: str, name: str = "--from") -> tuple[str, float | None]:
+    """``FILE`` or ``FILE:TIME`` (a record of a run file to continue from) -> (path, time).
+
+    The time is None (the last record) without ``:TIME``; a path that exists as
+    given is taken whole even if it contains a colon. Raises ParameterError
+    naming ``name`` for an empty value or a TIME that is not a finite number.
+    """
+    text = str(text).strip()
+    if not text:
+        raise ParameterError(f"{name}: empty; give FILE or FILE:TIME")
+    if os.path.exists(text) or ":" not in text:
+        return text, None
+    path, time = text.rsplit(":", 1)
+    if not path:
+        raise ParameterError(f"{name}: {text!r} names no file; give FILE or FILE:TIME")
+    return path, parse_float(time, f"{name} TIME")

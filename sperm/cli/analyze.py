@@ -1,4 +1,4 @@
-"""``sperm analyze run.nc [--json] [--tau0 S] [--transient T]``: the metrics of a run.
+"""``sperm analyze run.nc [--json] [--tau0 S] [--transient T] [--track P]``: a run's metrics.
 
 Prints the paper's beat metrics (docs/model.md §10) of a run file: a readable
 summary, or with ``--json`` one JSON object (NaN written as null).
@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 
+from sperm.analysis.beat import TRACKED_POINTS
 from sperm.analysis.metrics import DEFAULT_TAU0, analyze
 
 #: (key, label, format) of the readable summary
@@ -24,6 +25,7 @@ _LINES = (
     ("wave_number", "wave number", "{:.4g} rad / L"),
     ("mode", "swimming mode", "{:.0f}"),
     ("concavity", "concavity", "{:.4g}"),
+    ("head_rotation", "head rotation", "{:.4g} rad"),
     ("pca_variance", "PCA variance (2 modes)", "{:.4f}"),
     ("efficiency", "efficiency eta_swim", "{:.4g}"),
     ("energy_residual", "energy residual", "{:.3g}"),
@@ -46,7 +48,8 @@ def to_json(metrics: dict) -> str:
 
 def summary_text(path: str, metrics: dict) -> str:
     """A readable summary of the metrics."""
-    lines = [f"{path}: tau0 = {metrics['tau0'] * 1e3:g} ms for Hz"]
+    lines = [f"{path}: tau0 = {metrics['tau0'] * 1e3:g} ms for Hz, path of the "
+             f"{metrics.get('track', TRACKED_POINTS[0])}"]
     if not metrics["oscillating"]:
         lines.append(f"  not oscillating ({metrics['reason']})")
         return "\n".join(lines)
@@ -59,7 +62,7 @@ def summary_text(path: str, metrics: dict) -> str:
 
 
 def _run(args) -> int:
-    metrics = analyze(args.run, tau0=args.tau0, transient=args.transient)
+    metrics = analyze(args.run, tau0=args.tau0, transient=args.transient, track=args.track)
     print(to_json(metrics) if args.json else summary_text(args.run, metrics))
     return 0
 
@@ -81,5 +84,10 @@ def add_parser(subparsers) -> None:
         "--transient", type=float, default=None,
         help="time (units of tau0) discarded at the start (default: automatic, when the "
         "amplitude envelope has settled)",
+    )
+    p.add_argument(
+        "--track", choices=TRACKED_POINTS, default=TRACKED_POINTS[0],
+        help="point of the head whose path gives amplitude, speed and concavity (default "
+        "junction, the article's head trajectory; the mode is always read from the junction)",
     )
     p.set_defaults(func=_run)

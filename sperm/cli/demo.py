@@ -5,7 +5,9 @@ coarse grid until it beats steadily, analyses the beat (sperm.analyze), and
 draws the instantaneous flow, the vorticity, the beat-averaged flow, its
 far-field decay and a vorticity movie (flowviz.plot, flowviz.render) into DIR
 (default ./demo-output), then prints a summary: frequency, speed, decay
-exponents and where the files are (docs/model.md §13.4).
+exponents, the beat-mean stresslet (flowviz.multipoles: pusher or puller, and
+the fraction of the beat spent as a pusher) and where the files are
+(docs/model.md §13.4).
 """
 
 from __future__ import annotations
@@ -103,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"the demo run does not beat ({metrics['reason']}); "
                          "try a longer --t-end")
     files = _pictures(ds, out, metrics, args, progress, timings)
+    metrics["multipoles"] = _stresslet(ds, float(metrics["period"]), args.average_beats)
     summary = _summary(params, args, metrics, files, timings, time.perf_counter() - start)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(_summary_text(summary))
@@ -159,6 +162,16 @@ def _pictures(ds, out: Path, metrics: dict, args, progress: bool, timings: dict)
     return files
 
 
+def _stresslet(ds, period: float, beats: int) -> dict:
+    """The beat-mean stresslet D^S (body frame) over the beats of the mean flow, whether the
+    cell is a pusher on average (D^S_11 > 0) and the fraction of the beat it is one."""
+    from flowviz.moments import multipole_summary, multipoles
+
+    summary = multipole_summary(multipoles(ds, period=period, n_periods=beats))
+    return {k: summary[k] for k in ("D_S_mean", "pusher", "pusher_fraction",
+                                    "D_antisymmetric_relative")}
+
+
 def _summary(params, args, metrics: dict, files: dict, timings: dict, total: float) -> dict:
     def clean(v):
         return None if isinstance(v, float) and not math.isfinite(v) else v
@@ -171,6 +184,7 @@ def _summary(params, args, metrics: dict, files: dict, timings: dict, total: flo
         "metrics": {k: clean(metrics[k]) for k in keep},
         "decay_exponents": {d: {k: clean(v) for k, v in fit.items()}
                             for d, fit in metrics["decay"].items()},
+        "multipoles": metrics["multipoles"],
         "files": {k: str(v) for k, v in files.items()} | {"run": str(Path(args.out) / "run.nc")},
         "timings_s": {k: round(v, 2) for k, v in timings.items()} | {"total": round(total, 2)},
     }
@@ -178,6 +192,8 @@ def _summary(params, args, metrics: dict, files: dict, timings: dict, total: flo
 
 def _summary_text(summary: dict) -> str:
     m, d = summary["metrics"], summary["decay_exponents"]
+    mp = summary["multipoles"]
+    s = mp["D_S_mean"]
 
     def fmt(v, spec):
         return "undefined" if v is None else format(v, spec)
@@ -194,6 +210,10 @@ def _summary_text(summary: dict) -> str:
         f"  far-field decay    axial r^{d['axial']['exponent']:.2f}, transverse "
         f"r^{d['transverse']['exponent']:.2f} (fitted over r = {d['axial']['r_min']:g}.."
         f"{d['axial']['r_max']:g} L; a force dipole gives -2)",
+        f"  mean stresslet     D^S_11 = {s[0][0]:+.3g}, D^S_12 = {s[0][1]:+.3g}, D^S_22 = "
+        f"{s[1][1]:+.3g} (body frame, force index first): a "
+        f"{'pusher' if mp['pusher'] else 'puller'} on average, a pusher (D^S_11 > 0) "
+        f"{100 * mp['pusher_fraction']:.0f} % of the beat",
         "  files:",
     ]
     lines += [f"    {name:<14} {path}" for name, path in summary["files"].items()]

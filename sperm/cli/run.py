@@ -6,9 +6,21 @@
               [--flush-every 50] [--no-progress]
 
 Values on the command line override those of ``--config`` (a TOML file with a
-[params] table, sperm.Params.from_toml). Ctrl-C or SIGTERM flush and close the
-file and print the ``sperm resume`` command that continues the run
-(docs/model.md §12.3); the exit status is then 128 + the signal number.
+[params] table, sperm.Params.from_toml).
+
+    sperm run --from origin.nc[:TIME] --mu-a 7000 --t-end 60 -o continued.nc
+
+starts from the record at TIME (default: the last) of another run file, whose
+parameters are then the defaults (``--config`` and the options override them;
+Nf must stay); the clock continues from TIME, and the new file records the
+start in its ``continued_from`` attributes (sperm.io.state_at, docs/dataset.md).
+With ``--mu-a-rate`` a new ramp of mu_a starts at TIME from the activity in
+force there (unless ``--mu-a`` and ``--mu-a-t0`` say otherwise);
+``--mu-a-rate 0`` freezes it.
+
+Ctrl-C or SIGTERM flush and close the file and print the ``sperm resume``
+command that continues the run (docs/model.md §12.3); the exit status is then
+128 + the signal number.
 """
 
 from __future__ import annotations
@@ -22,7 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sperm.cli._args import parse_float
+from sperm.cli._args import parse_float, parse_origin
 from sperm.params import Params
 
 #: (flag, Params field, help) of the options shared by ``run`` and ``sweep``
@@ -40,6 +52,11 @@ PARAM_OPTIONS = (
     ("--save-every", "save_every", "a record every save_every * dt of time, >= 1"),
     ("--seed", "seed", "seed of the initial perturbation, >= 0"),
     ("--perturbation", "perturbation", "amplitude of the initial perturbation, >= 0"),
+    ("--mu-a-rate", "mu_a_rate", "ramp of the activity: d mu_a/dt per tau0 from --mu-a-t0 on "
+     "(0: constant)"),
+    ("--mu-a-end", "mu_a_end", "the activity at which the ramp stops, >= 0 (with --mu-a-rate)"),
+    ("--mu-a-t0", "mu_a_t0", "time at which the ramp starts (tau0), >= 0; default 0, or the "
+     "--from time"),
 )
 #: options taking a name rather than a number
 CHOICE_OPTIONS = (
@@ -187,6 +204,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--t-end", dest="t_end", required=True, help="end time (units of tau0)")
     p.add_argument("-o", "--output", required=True, help="run file to write (netCDF)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
+    p.add_argument("--from", dest="origin", default=None, metavar="FILE[:TIME]",
+                   help="start from the record at TIME (default: the last) of a run file, "
+                   "whose parameters are the defaults; the clock continues from TIME")
     add_param_options(p)
     add_run_options(p)
     p.set_defaults(func=run)
@@ -194,21 +214,43 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Check everything, then run; the file is created only once the input is valid."""
-    from sperm.io import check_disk_space
+    from sperm.io import check_disk_space, state_at
 
-    fields = params_fields(args)
+    state = None
+    fields: dict[str, Any] = {}
+    if args.origin is not None:
+        state = state_at(*parse_origin(args.origin))
+        fields.update(state.params.to_dict())
+    given = params_fields(args)
+    fields.update(given)
+    if state is not None and "mu_a_rate" in given:
+        # a new time law of mu_a from the record on starts at its time and activity
+        fields["mu_a"] = state.params.mu_a_at(state.time)
+        fields["mu_a_t0"] = given.get("mu_a_t0", state.time)
+    if fields.get("mu_a_rate", 0.0) == 0.0:  # no ramp (--mu-a-rate 0 ends one of --from)
+        for name in ("mu_a_end", "mu_a_t0"):
+            if name not in given:
+                fields.pop(name, None)
     for flag, field in (("--Sp", "Sp"), ("--mu-a", "mu_a")):
         if getattr(args, field) is not None:
             fields[field] = parse_float(getattr(args, field), flag)
     params = Params.from_dict(fields)
     t_end = t_end_of(args)
+    start = 0.0 if state is None else state.time
+    if t_end <= start:
+        raise ValueError(f"--t-end = {args.t_end} must be after the start t = {start:.12g} "
+                         f"of --from {args.origin}")
     every = flush_every(args)
     path = Path(args.output)
     if path.exists() and not args.overwrite:
         raise FileExistsError(f"{path} exists; pass --overwrite to replace it")
-    check_disk_space(path, params, t_end)
+    if state is not None and path.resolve() == state.path.resolve():
+        raise ValueError(f"-o {path} is the --from file; continue a run in place with "
+                         f"sperm resume, or write elsewhere")
+    check_disk_space(path, params, t_end - start)
     from sperm.simulation import Simulation
 
     kw = {} if every is None else {"flush_every": every}
-    sim = Simulation(params, output=path, overwrite=args.overwrite, progress=args.progress, **kw)
+    sim = Simulation(params, output=path, overwrite=args.overwrite, progress=args.progress,
+                     initial=state, **kw)
     return run_guarded("run", path, t_end, lambda stop: sim.run(t_end, stop).close())

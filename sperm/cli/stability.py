@@ -5,6 +5,9 @@ sperm stability --Sp 8 --mu-a 500:15000:100 [--json]
 sperm stability --thresholds --Sp 1:12:1 [--json]
     Hopf and second thresholds per Sp: Sp, mua_hopf, mua_second, omega_hopf
     (null where not found in [0, --mu-a-max])
+
+The head (free base) is the prolate spheroid of Params.head_semi_axes unless
+--head-semi-axes a1,a2[,a2] or --head-radius R (a sphere; 0: no head) is given.
 """
 
 from __future__ import annotations
@@ -33,7 +36,8 @@ def add_parser(subparsers) -> None:
         "stability",
         help="linear stability of the straight swimmer (spectrum, Hopf thresholds)",
         description="Dominant eigenvalue of the straight swimmer linearised with local drag "
-        "and a spherical head (paper section III A), or the Hopf and second thresholds in "
+        "and a prolate spheroidal head attached at its pole (paper section III A and "
+        "Appendix), or the Hopf and second thresholds in "
         "mu_a. Lists are a,b,c or start:stop:step (stop included when on the grid).",
     )
     p.add_argument("--Sp", required=True, help="sperm number(s), > 0")
@@ -48,8 +52,24 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--head-radius",
         dest="head_radius",
-        default=str(linear.HEAD_RADIUS),
-        help=f"sphere radius in units of L, free base only (default {linear.HEAD_RADIUS:g})",
+        default=None,
+        help="a spherical head of this radius in units of L, in [0, 1] (0: no head); "
+        "free base only; not with --head-semi-axes",
+    )
+    p.add_argument(
+        "--head-semi-axes",
+        dest="head_semi_axes",
+        default=None,
+        help="prolate spheroidal head a1,a2[,a2] in units of L, 0 < a2 <= a1 <= "
+        f"{linear.HEAD_SIZE_MAX:g}, attached at its pole (default Params.head_semi_axes "
+        f"= {','.join(f'{a:g}' for a in Params(Sp=1.0, mu_a=0.0).head_semi_axes)})",
+    )
+    p.add_argument(
+        "--head-friction",
+        dest="head_friction",
+        default="exact",
+        help="rotational friction of the head: exact | article (closed form, Eq. (A11)) "
+        "(default exact)",
     )
     p.add_argument("--base", default="free", help="free | clamped | hinged (default free)")
     p.add_argument(
@@ -79,7 +99,18 @@ def run(args: argparse.Namespace) -> int:
         for flag, field in _MODEL_OPTIONS
         if getattr(args, field) is not None
     }
-    head_radius = parse_float(args.head_radius, "--head-radius")
+    head = {"head_friction": args.head_friction}
+    if args.head_radius is not None:
+        if args.head_semi_axes is not None:
+            raise ParameterError("give --head-radius (a sphere) or --head-semi-axes, not both")
+        head["head_radius"] = parse_float(args.head_radius, "--head-radius")
+    if args.head_semi_axes is not None:
+        axes = parse_list(args.head_semi_axes, "--head-semi-axes")
+        if len(axes) not in (2, 3):
+            raise ParameterError(
+                f"--head-semi-axes: {args.head_semi_axes!r} must be a1,a2 or a1,a2,a2"
+            )
+        head["head_semi_axes"] = tuple(axes)
     n_cheb = _integer(args.n_cheb, "--n-cheb")
     if args.thresholds:
         if args.mu_a is not None:
@@ -87,7 +118,11 @@ def run(args: argparse.Namespace) -> int:
         mu_a_max = parse_float(args.mu_a_max, "--mu-a-max")
         rows = [
             linear.thresholds(
-                Params(Sp=sp, mu_a=0.0, **model), head_radius, args.base, n_cheb, mu_a_max
+                Params(Sp=sp, mu_a=0.0, **model),
+                base=args.base,
+                n_cheb=n_cheb,
+                mu_a_max=mu_a_max,
+                **head,
             ).to_dict()
             for sp in sp_values
         ]
@@ -99,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         rows = []
         for sp in sp_values:
             problem = linear.LinearisedSwimmer(
-                Params(Sp=sp, mu_a=mu_values[0], **model), head_radius, args.base, n_cheb
+                Params(Sp=sp, mu_a=mu_values[0], **model), base=args.base, n_cheb=n_cheb, **head
             )
             for mu_a in mu_values:
                 sigma = problem.dominant(mu_a)
