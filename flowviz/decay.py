@@ -39,6 +39,7 @@ import math
 import numpy as np
 import xarray as xr
 
+from flowviz import checks
 from flowviz.average import time_average
 from flowviz.fields import velocity
 from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
@@ -89,8 +90,7 @@ def _check_range(r_min: float, r_max: float, n_r: int) -> np.ndarray:
         raise ValueError(
             f"need 0 < r_min < r_max (units of L), got r_min={r_min!r}, r_max={r_max!r}"
         )
-    if isinstance(n_r, bool) or not isinstance(n_r, int | np.integer) or n_r < 3:
-        raise ValueError(f"n_r must be an integer >= 3, got {n_r!r}")
+    n_r = checks.integer("n_r", n_r, 3)
     return np.geomspace(r_min, r_max, n_r)
 
 

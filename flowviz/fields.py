@@ -21,6 +21,7 @@ from dataclasses import asdict
 import numpy as np
 import xarray as xr
 
+from flowviz import checks
 from flowviz.grids import ComovingFrame, comoving_frame, grid_points
 from flowviz.io import open_run
 from flowviz.sources import InstantFlow, instant
@@ -41,8 +42,7 @@ def select_times(ds: xr.Dataset, time=None, stride: int = 1) -> np.ndarray:
     time: None (all), a number (the nearest saved time), a sequence of numbers
     (the nearest to each), or a slice of times (label based, inclusive).
     """
-    if isinstance(stride, bool) or not isinstance(stride, int | np.integer) or stride < 1:
-        raise ValueError(f"stride must be an integer >= 1, got {stride!r}")
+    stride = checks.integer("stride", stride, 1)
     t = np.asarray(ds["time"].values, dtype=float)
     if t.size == 0:
         raise ValueError("the run holds no saved times")
@@ -100,9 +100,7 @@ class Targets:
             self.points, self.dims, self.shape = arr, ("point",), (arr.shape[0],)
             self.coords = {"position": (("point", "component"), arr)}
             name = "body" if isinstance(frame, ComovingFrame) else (frame or "lab")
-        if name not in ("lab", "body"):
-            raise ValueError(f"frame must be 'lab' or 'body', got {name!r}")
-        self.frame_name = name
+        self.frame_name = checks.frame(name)
         self.frame = None
         if name == "body":
             self.frame = frame if isinstance(frame, ComovingFrame) else comoving_frame(ds)
@@ -143,8 +141,7 @@ def iter_frames(
     for q in quantities:
         if q not in QUANTITIES:
             raise ValueError(f"quantity must be one of {tuple(QUANTITIES)}, got {q!r}")
-    if precision not in ("double", "single"):
-        raise ValueError(f"precision must be 'double' or 'single', got {precision!r}")
+    checks.precision(precision)
     for k in indices:
         inst = instant(ds, int(k))
         flow = InstantFlow(inst)

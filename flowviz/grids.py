@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from flowviz import checks
+
 __all__ = [
     "FRAMES",
     "PLANES",
@@ -38,7 +40,7 @@ __all__ = [
     "window_weights",
 ]
 
-FRAMES = ("lab", "body")
+FRAMES = checks.FRAMES
 #: plane name -> (first axis, second axis, normal axis) as component indices
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
 _AXIS = "xyz"
@@ -48,12 +50,6 @@ def rotation_z(angle: float) -> np.ndarray:
     """R(angle), the 3 x 3 rotation by ``angle`` about e_z (docs/dataset.md, head_vertices)."""
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _check_frame(frame: str) -> str:
-    if frame not in FRAMES:
-        raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
-    return frame
 
 
 def plane_grid(
@@ -80,9 +76,8 @@ def plane_grid(
     (second, first), e.g. ("y", "x")), the normal axis as a scalar coordinate,
     and attributes ``frame`` and ``plane``.
     """
-    if plane not in PLANES:
-        raise ValueError(f"plane must be one of {tuple(PLANES)}, got {plane!r}")
-    _check_frame(frame)
+    checks.choice("plane", plane, PLANES)
+    checks.frame(frame)
     ext = np.asarray(extent, dtype=float)
     if ext.shape != (4,) or not np.all(np.isfinite(ext)):
         raise ValueError(
@@ -290,9 +285,8 @@ def run_extent(
     A default extent for ``plane_grid``; ``comoving`` is the frame for frame="body"
     (default ``comoving_frame(ds)``).
     """
-    _check_frame(frame)
-    if plane not in PLANES:
-        raise ValueError(f"plane must be one of {tuple(PLANES)}, got {plane!r}")
+    checks.frame(frame)
+    checks.choice("plane", plane, PLANES)
     t = np.asarray(ds["time"].values, dtype=float)
     x = np.asarray(ds["x"].values, dtype=float)
     xh = np.asarray(ds["head_center"].values, dtype=float)

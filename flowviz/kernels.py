@@ -31,6 +31,8 @@ import numpy as np
 from numba import config, float32, float64, njit, prange, types
 from numba.extending import intrinsic
 
+from flowviz import checks
+
 __all__ = [
     "PAD",
     "block_gradient",
@@ -47,7 +49,7 @@ __all__ = [
     "stokeslet_tensor",
 ]
 
-PRECISIONS = ("double", "single")
+PRECISIONS = checks.PRECISIONS
 """Valid values of the ``precision`` argument."""
 _DTYPE = {"double": np.float64, "single": np.float32}
 
@@ -630,8 +632,7 @@ def _prepare(targets, points, forces, precision, parallel):
 def _validate(targets, points, forces, precision, parallel):
     """Check the arguments of the sums; return (x, x_extent, y, y_extent, f): the targets,
     points and forces as float64 (n, 3) arrays and the largest absolute coordinates."""
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    checks.precision(precision)
     if not isinstance(parallel, bool | np.bool_):
         raise ValueError(f"parallel must be True or False, got {parallel!r}")
     x, x_extent = _points_and_extent("targets", targets)

@@ -44,6 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flowviz import checks
+
 __all__ = ["Periodicity", "detect_period", "periodicity"]
 
 #: relative spread of the sampling interval below which samples count as uniform
@@ -216,14 +218,6 @@ def _envelope_change(amplitudes: np.ndarray) -> float:
     return math.expm1(b)
 
 
-def _check_positive(name: str, value: float, lo: float = 0.0, hi: float = math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    if not (math.isfinite(value) and lo < value < hi):
-        raise ValueError(f"{name} = {value!r} is outside its valid range ({lo:g}, {hi:g})")
-    return float(value)
-
-
 def periodicity(
     t,
     signal,
@@ -271,19 +265,14 @@ def periodicity(
         if t or signal are malformed or non-finite, or an option is out of range.
     """
     t, x = _validate(t, signal)
-    if isinstance(min_beats, bool) or not isinstance(min_beats, int | np.integer) or min_beats < 2:
-        raise ValueError(f"min_beats = {min_beats!r} must be an integer >= 2")
-    min_correlation = _check_positive("min_correlation", min_correlation, 0.0, 1.0)
-    envelope_tol = _check_positive("envelope_tol", envelope_tol)
-    settle_tol = _check_positive("settle_tol", settle_tol)
-    atol = _check_positive("atol", atol)
+    min_beats = checks.integer("min_beats", min_beats, 2)
+    min_correlation = checks.number("min_correlation", min_correlation, 0.0, 1.0,
+                                    lo_open=True, hi_open=True)
+    envelope_tol = checks.positive("envelope_tol", envelope_tol)
+    settle_tol = checks.positive("settle_tol", settle_tol)
+    atol = checks.positive("atol", atol)
     if transient is not None:
-        if isinstance(transient, bool) or not isinstance(
-            transient, int | float | np.floating | np.integer
-        ):
-            raise ValueError(f"transient must be a number of time units or None, got {transient!r}")
-        if not (math.isfinite(transient) and transient >= 0):
-            raise ValueError(f"transient = {transient!r} must be finite and >= 0")
+        transient = checks.number("transient", transient, 0.0)
     t, x = _uniform(t, x)
     dt = (t[-1] - t[0]) / (t.size - 1)
     n = t.size

@@ -33,6 +33,7 @@ import math
 import numpy as np
 import xarray as xr
 
+from flowviz import checks
 from flowviz.decay import FAR_FIELD
 from flowviz.grids import PLANES, ComovingFrame, comoving_frame, plane_grid
 from flowviz.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
@@ -225,8 +226,7 @@ def _snapshot_field(ds, quantity, time, grid, frame, plane, resolution):
         raise ValueError(f"time must be one number (a saved time), got {time!r}")
     index = int(select_times(ds, time)[-1]) if time is not None else ds.sizes["time"] - 1
     frame_name = frame if grid is None else grid.attrs.get("frame", "lab")
-    if frame_name not in ("lab", "body"):
-        raise ValueError(f"frame must be 'lab' or 'body', got {frame_name!r}")
+    checks.frame(frame_name)
     comoving = comoving_frame(ds) if frame_name == "body" else None
     if grid is None:
         extent = snapshot_extent(ds, index, comoving, plane)

@@ -39,9 +39,9 @@ import numpy as np
 import scipy.sparse
 from numba import njit, prange
 
+from flowviz import checks
 from flowviz.kernels import (
     PAD,
-    PRECISIONS,
     block_into,
     check_points,
     finish_block,
@@ -351,9 +351,8 @@ def _rules(targets, corners, pair_target, pair_element, n_angular, n_radial):
 
 
 def _check_orders(n_angular: int, n_radial: int) -> None:
-    for name, value in (("n_angular", n_angular), ("n_radial", n_radial)):
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-            raise ValueError(f"{name} = {value!r} must be an integer >= 1")
+    checks.integer("n_angular", n_angular, 1)
+    checks.integer("n_radial", n_radial, 1)
 
 
 def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_RADIAL):
@@ -710,8 +709,7 @@ class SingleLayer:
             )
         if not isinstance(gradient, bool | np.bool_):
             raise ValueError(f"gradient must be True or False, got {gradient!r}")
-        if precision not in PRECISIONS:
-            raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+        checks.precision(precision)
         if not isinstance(parallel, bool | np.bool_):
             raise ValueError(f"parallel must be True or False, got {parallel!r}")
         kernel = functools.partial(stokeslet_gradient_sum if gradient else stokeslet_sum,

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from flowviz import checks
 from flowviz.fields import Targets, iter_frames, select_times
 from flowviz.grids import PLANES, comoving_frame, plane_grid
 from flowviz.io import open_run
@@ -90,8 +91,7 @@ def movie_grid(ds: xr.Dataset, indices, frame: str = "lab", plane: str = "xy",
     """A plane grid holding the swimmer at every instant of ``indices`` (flowviz.plot.
     swept_extent), ``resolution`` points along its longer side, square cells, the
     normal coordinate at ``offset``."""
-    if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 8:
-        raise ValueError(f"resolution must be an integer >= 8, got {resolution!r}")
+    resolution = checks.integer("resolution", resolution, 8)
     if frame == "body" and comoving is None:
         comoving = comoving_frame(ds)
     picks = np.asarray(indices)
@@ -119,10 +119,8 @@ def color_limits(ds: xr.Dataset, grid: xr.Dataset, indices, quantity: str = "vor
     percentile : of |value| over the samples (flowviz.plot.robust_limit)
     """
     field = _field_name(quantity)
-    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
-        raise ValueError(f"stride must be an integer >= 1, got {stride!r}")
-    if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1:
-        raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
+    stride = checks.integer("stride", stride, 1)
+    n_frames = checks.integer("n_frames", n_frames, 1)
     coarse = grid.isel({d: slice(None, None, stride) for d in grid.dims})
     idx = np.asarray(indices)
     if idx.size > n_frames:
@@ -194,16 +192,13 @@ class Movie:
 def _check_movie_options(path: Path, fps, window_size) -> tuple[int, int]:
     if path.suffix.lower() not in _MOVIE_SUFFIXES:
         raise ValueError(f"movie file must end in one of {_MOVIE_SUFFIXES}, got {path.name!r}")
-    if isinstance(fps, bool) or not isinstance(fps, int | float) or not (0 < fps <= 120):
-        raise ValueError(f"fps must be a number in (0, 120], got {fps!r}")
+    checks.number("fps", fps, 0.0, 120.0, lo_open=True)
     size = tuple(window_size)
-    if len(size) != 2 or any(
-        isinstance(k, bool) or not isinstance(k, int) or k < 64 or k % 2 for k in size
-    ):
+    if len(size) != 2 or any(not checks.is_integer(k) or k < 64 or k % 2 for k in size):
         raise ValueError(
             f"window_size must be two even integers >= 64 (pixels), got {window_size!r}"
         )
-    return size
+    return int(size[0]), int(size[1])
 
 
 def _camera(plotter, grid: xr.Dataset, size: tuple[int, int]) -> None:
@@ -218,7 +213,6 @@ def _camera(plotter, grid: xr.Dataset, size: tuple[int, int]) -> None:
     eye[c] += 10.0 * max(first[-1] - first[0], second[-1] - second[0])
     up = np.zeros(3)
     up[b] = 1.0
-    plotter.camera_position = [tuple(eye), tuple(center), tuple(up)]
     # the grid fills the left (1 - _BAR_SPACE) of the window, the scalar bar the rest
     half_h = (second[-1] - second[0]) / 2
     half_w = (first[-1] - first[0]) / 2
@@ -378,8 +372,7 @@ def export_vtk(ds, directory, *, field: bool = False, grid: xr.Dataset | None = 
     ds = open_run(ds, need=("x", "f_flagellum", "f_head", "head_center", "head_angle", "s_weight",
                             "head_vertices", "head_triangles", "tension", "normal_force", "phi",
                             "head_area"))
-    if frame not in ("lab", "body"):
-        raise ValueError(f"frame must be 'lab' or 'body', got {frame!r}")
+    checks.frame(frame)
     indices = select_times(ds, time, stride)
     has_head = ds.sizes.get("element", 0) > 0
     names = ["flagellum"] + (["head"] if has_head else []) + (["field"] if field else [])

@@ -50,6 +50,7 @@ import xarray as xr
 from numba import njit, prange
 from scipy.interpolate import CubicSpline
 
+from flowviz import checks
 from flowviz.grids import rotation_z
 from flowviz.kernels import (
     PAD,
@@ -494,7 +495,6 @@ class InstantFlow:
         self._far_flag = (x, f * inst.s_weight[:, None])
         self._nodes = np.ascontiguousarray(x)
         self._h = np.diff(s)
-        # x_f and f_f interpolated together: columns (x, y, z, f_x, f_y, f_z)
         # x_f and f_f interpolated together by cubic splines (columns x, y, z, f_x, f_y,
         # f_z), panel k's coefficients in self._coeffs[k] (_panel_points)
         spline = CubicSpline(s, np.concatenate([x, f], axis=1), axis=0)
@@ -578,8 +578,7 @@ class InstantFlow:
     # -- public ------------------------------------------------------------------
     def _evaluate(self, targets, precision: str, gradient: bool) -> np.ndarray:
         x = check_points("targets", targets)
-        if precision not in ("double", "single"):
-            raise ValueError(f"precision must be 'double' or 'single', got {precision!r}")
+        checks.precision(precision)
         kernel_fn = stokeslet_gradient_sum if gradient else stokeslet_sum
 
         def kernel(t, p, f):

@@ -78,7 +78,7 @@ ax.set_xlim(0, 1.05 * float(summary.mu_a.max()))
 ax.set_xlabel(r"activity $\mu_a$")
 ax.set_ylabel("sperm number Sp")
 ax.set_title("(a) swimming mode, runs from rest")
-ax.legend(fontsize="x-small", loc="upper left")
+ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
 panels = (("amplitude", "amplitude A / L"), ("frequency_hz", "frequency f / Hz"),
           ("speed", r"mean speed $v_h$ / (L/$\tau_0$)"), ("efficiency", "efficiency"))
 for ax, (name, label), letter in zip(axes[1:], panels, "bcde", strict=True):

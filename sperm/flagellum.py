@@ -30,6 +30,8 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
+from flowviz import checks
+
 __all__ = [
     "HALF_WIDTH",
     "Stencil",
@@ -57,11 +59,7 @@ MIN_POINTS = 4
 
 
 def _check_nf(nf: int) -> int:
-    if isinstance(nf, bool) or not isinstance(nf, int | np.integer) or nf < MIN_POINTS:
-        raise ValueError(
-            f"Nf = {nf!r} must be an integer >= {MIN_POINTS} (grid points on s in [0, 1])"
-        )
-    return int(nf)
+    return checks.integer("Nf", nf, MIN_POINTS)
 
 
 @dataclass(frozen=True)

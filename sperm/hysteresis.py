@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from flowviz import checks
 from sperm.io import open_run, read_attrs, run_progress, state_at
 from sperm.params import ParameterError, Params
 from sperm.sweeps import RUN_ERRORS, _check_cluster, _values, dask_client, run_to, write_atomic
@@ -255,10 +256,8 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
         raise ParameterError(f"params must not contain {clash}: the loop sets mu_a itself, "
                              f"point by point")
     base = Params.from_dict({"Sp": sp_values[0], "mu_a": mu_values[0], **fixed})
-    if isinstance(beats, bool) or not isinstance(beats, int) or beats < 1:
-        raise ParameterError(f"beats = {beats!r} must be an integer >= 1")
-    if not (isinstance(transient, int | float) and math.isfinite(transient) and transient >= 0):
-        raise ParameterError(f"transient = {transient!r} must be a finite time >= 0 (tau0)")
+    checks.integer("beats", beats, 1, error=ParameterError)
+    checks.number("transient", transient, 0.0, error=ParameterError)
     if not (isinstance(max_time, int | float) and math.isfinite(max_time)
             and max_time > transient):
         raise ParameterError(f"max_time = {max_time!r} must be a finite time > transient = "

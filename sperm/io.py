@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from flowviz import checks
 from flowviz.contract import CONVENTIONS, STATIC, TIME_SERIES, VARIABLES, RunFileError, check_run
 from sperm.params import Params
 
@@ -253,8 +254,8 @@ class RunWriter:
                  attrs: Mapping[str, Any] | None = None) -> None:
         if not isinstance(params, Params):
             raise TypeError(f"params must be a sperm.Params, got {type(params).__name__}")
-        if chunk_records is not None and (not isinstance(chunk_records, int) or chunk_records < 1):
-            raise ValueError(f"chunk_records = {chunk_records!r} must be an integer >= 1")
+        if chunk_records is not None:
+            chunk_records = checks.integer("chunk_records", chunk_records, 1)
         self.path = Path(path)
         self.params = params
         self._static = _check_static(static, params)

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 import os
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
+
+from flowviz import checks
 
 #: Head mesh sizes offered: an icosahedron subdivided k = 1..4 times.
 HEAD_MESH_SIZES = (80, 320, 1280, 5120)
@@ -45,7 +46,7 @@ class ParameterError(ValueError):
 class Params:
     """Every model and numerical parameter of a swimmer run.
 
-    Model (paper, "Dimensionless governing equations", Eqs. (tanbal)-(dynein)):
+    Model (the article's dimensionless governing equations; docs/model.md §1, §4-§7):
 
     Sp : float
         Sperm number Sp = L (8 pi nu xi_perp / (B tau0))^(1/4), > 0. Required.
@@ -144,15 +145,15 @@ class Params:
         object.__setattr__(self, "head_semi_axes", axes)
         for name in ("Nf", "Nh", "save_every", "seed"):
             value = getattr(self, name)
-            if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+            if checks.is_integer(value):
                 object.__setattr__(self, name, int(value))  # numpy integers too
             elif isinstance(value, float) and value.is_integer():
                 object.__setattr__(self, name, int(value))
         for name in _FLOAT_FIELDS:
             value = getattr(self, name)
-            if isinstance(value, numbers.Real) and not isinstance(value, bool):
+            if checks.is_number(value):
                 object.__setattr__(self, name, float(value))  # ints, numpy floats
-        if isinstance(self.mu_a_end, numbers.Real) and not isinstance(self.mu_a_end, bool):
+        if checks.is_number(self.mu_a_end):
             object.__setattr__(self, "mu_a_end", float(self.mu_a_end))
         self.validate()
 
@@ -161,19 +162,8 @@ class Params:
         """Raise ParameterError naming the first parameter outside its range."""
 
         def number(name: str, lo: float, hi: float, lo_open: bool, hi_open: bool = False):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ParameterError(f"{name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ParameterError(f"{name} must be finite, got {value!r}")
-            below = value <= lo if lo_open else value < lo
-            above = value >= hi if hi_open else value > hi
-            if below or above:
-                left = "(" if lo_open else "["
-                right = ")" if hi_open else "]"
-                raise ParameterError(
-                    f"{name} = {value!r} is outside its valid range {left}{lo:g}, {hi:g}{right}"
-                )
+            checks.number(name, getattr(self, name), lo, hi, lo_open=lo_open, hi_open=hi_open,
+                          error=ParameterError)
 
         inf = math.inf
         number("Sp", 0.0, inf, lo_open=True, hi_open=True)
@@ -188,11 +178,7 @@ class Params:
         number("tol", 0.0, 0.1, lo_open=False)
         number("perturbation", 0.0, inf, lo_open=False, hi_open=True)
         for name, lo in (("Nf", 11), ("save_every", 1), ("seed", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ParameterError(f"{name} must be an integer, got {value!r}")
-            if value < lo:
-                raise ParameterError(f"{name} = {value!r} is outside its valid range [{lo}, inf)")
+            checks.integer(name, getattr(self, name), lo, error=ParameterError)
         if self.Nh not in HEAD_MESH_SIZES:
             raise ParameterError(
                 f"Nh = {self.Nh!r} is not an offered head mesh size {HEAD_MESH_SIZES}"
@@ -204,12 +190,8 @@ class Params:
             raise ParameterError(
                 f"head_semi_axes = {axes!r} must describe a prolate spheroid a1 >= a2 = a3"
             )
-        if self.base not in BASE_CONDITIONS:
-            raise ParameterError(f"base = {self.base!r} is not one of {BASE_CONDITIONS}")
-        if self.hydrodynamics not in HYDRODYNAMICS:
-            raise ParameterError(
-                f"hydrodynamics = {self.hydrodynamics!r} is not one of {HYDRODYNAMICS}"
-            )
+        checks.choice("base", self.base, BASE_CONDITIONS, error=ParameterError)
+        checks.choice("hydrodynamics", self.hydrodynamics, HYDRODYNAMICS, error=ParameterError)
         if not isinstance(self.scheme, str) or not self.scheme:
             raise ParameterError(f"scheme = {self.scheme!r} must be a scheme name")
         self._validate_ramp()
@@ -217,14 +199,8 @@ class Params:
     def _validate_ramp(self) -> None:
         """The ramp fields: a finite rate, an end on its side, a start time >= 0."""
         rate, end = self.mu_a_rate, self.mu_a_end
-        for name in ("mu_a_rate", "mu_a_t0"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, float) or not math.isfinite(value):
-                raise ParameterError(f"{name} must be a finite number, got {value!r}")
-        if self.mu_a_t0 < 0.0:
-            raise ParameterError(
-                f"mu_a_t0 = {self.mu_a_t0!r} is outside its valid range [0, inf)"
-            )
+        checks.number("mu_a_rate", rate, error=ParameterError)
+        checks.number("mu_a_t0", self.mu_a_t0, 0.0, error=ParameterError)
         if rate == 0.0:
             if end is not None:
                 raise ParameterError(
@@ -236,10 +212,7 @@ class Params:
             raise ParameterError(
                 f"mu_a_rate = {rate!r} needs mu_a_end, the activity at which the ramp stops"
             )
-        if isinstance(end, bool) or not isinstance(end, float) or not math.isfinite(end):
-            raise ParameterError(f"mu_a_end must be a finite number, got {end!r}")
-        if end < 0.0:
-            raise ParameterError(f"mu_a_end = {end!r} is outside its valid range [0, inf)")
+        checks.number("mu_a_end", end, 0.0, error=ParameterError)
         if (end - self.mu_a) * rate <= 0.0:
             side = "above" if rate > 0 else "below"
             raise ParameterError(
@@ -349,9 +322,7 @@ class Params:
 
     def to_attrs(self) -> dict[str, Any]:
         """netCDF-safe attributes: every field plus xi_perp, xi_par, n0."""
-        attrs: dict[str, Any] = {}
-        for key, value in self.to_dict().items():
-            attrs[key] = list(value) if isinstance(value, list) else value
+        attrs = self.to_dict()
         attrs.update(xi_perp=self.xi_perp, xi_par=self.xi_par, c=self.c, n0=self.n0)
         return attrs
 

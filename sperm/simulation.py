@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from flowviz import checks
 from flowviz.contract import STATIC, TIME_SERIES
 from sperm.io import RunState
 from sperm.params import Params
@@ -120,8 +121,7 @@ class Simulation:
     ) -> None:
         if not isinstance(params, Params):
             raise TypeError(f"params must be a sperm.Params, got {type(params).__name__}")
-        if isinstance(flush_every, bool) or not isinstance(flush_every, int) or flush_every < 1:
-            raise ValueError(f"flush_every = {flush_every!r} must be an integer >= 1")
+        checks.integer("flush_every", flush_every, 1)
         self.params = params
         self.flush_every = flush_every
         self.progress = progress

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from flowviz import checks
 from sperm.io import RunFileError, open_run, param_changes, read_checkpoint, run_progress
 from sperm.params import ParameterError, Params
 
@@ -58,11 +59,7 @@ def is_complete(params: Params, t_last: float | None, t_end: float) -> bool:
 
 
 def _check_t_end(t_end: float) -> float:
-    if isinstance(t_end, bool) or not isinstance(t_end, int | float) or not (
-        math.isfinite(t_end) and t_end > 0
-    ):
-        raise ValueError(f"t_end = {t_end!r} must be a positive finite time (units of tau0)")
-    return float(t_end)
+    return checks.positive("t_end", t_end)
 
 
 def run_to(params: Params, path: str | os.PathLike, t_end: float, *,
@@ -148,10 +145,8 @@ def run_point(fields: Mapping[str, Any], path: str, t_end: float,
 
 
 def _check_cluster(workers: int, retries: int) -> None:
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise ParameterError(f"workers = {workers!r} must be an integer >= 1")
-    if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
-        raise ParameterError(f"retries = {retries!r} must be an integer >= 0")
+    checks.integer("workers", workers, 1, error=ParameterError)
+    checks.integer("retries", retries, 0, error=ParameterError)
 
 
 @contextlib.contextmanager
@@ -181,7 +176,7 @@ def write_atomic(ds, path: Path) -> None:
 
 
 def _values(name: str, values: Iterable[float] | float) -> list[float]:
-    if isinstance(values, int | float) and not isinstance(values, bool):
+    if checks.is_number(values):
         values = [values]
     out = sorted(float(v) for v in values)
     if not out:

@@ -14,8 +14,8 @@ from scipy.integrate import quad
 from flowviz.contract import RunFileError
 from sperm.analysis import analyze, analyze_run
 from sperm.analysis.beat import TRACKED_POINTS, head_path, mode_from_concavity, travelling_wave
-from sperm.analysis.metrics import tracked_path
 from sperm.analysis.energy import energy_budget, head_axial_drag, swimming_efficiency
+from sperm.analysis.metrics import tracked_path
 from sperm.analysis.pca import curvature_pca
 from sperm.cli import main
 from sperm.flagellum import s_weight
@@ -188,7 +188,8 @@ def test_tracked_points_of_a_rotating_head_and_their_concavity():
     np.testing.assert_allclose(paths["nose"] - centre, centre - paths["junction"], atol=1e-15)
     hp = {p: head_path(t, xy, edges, head_angle=theta) for p, xy in paths.items()}
     assert abs(hp["center"].concavity) < 1e-5
-    assert hp["junction"].concavity < -1e-3 and hp["junction"].mode == 1.0
+    assert hp["junction"].concavity < -1e-3
+    assert hp["junction"].mode == 1.0
     assert hp["nose"].concavity > 1e-3  # carried backward at the extremes
     assert hp["center"].head_rotation == pytest.approx(2 * tilt, rel=1e-3)
     with pytest.raises(ValueError, match="track"):

@@ -166,7 +166,7 @@ def test_ramp_parameters_are_validated_and_give_the_time_law():
         (dict(mu_a_rate=100.0, mu_a_end=5000.0), "must lie above mu_a = 5820.0"),
         (dict(mu_a_rate=-100.0, mu_a_end=7000.0), "must lie below mu_a = 5820.0"),
         (dict(mu_a_rate=-100.0, mu_a_end=-1.0), "mu_a_end = -1.0 is outside its valid range"),
-        (dict(mu_a_rate=float("inf"), mu_a_end=7000.0), "mu_a_rate must be a finite number"),
+        (dict(mu_a_rate=float("inf"), mu_a_end=7000.0), "mu_a_rate must be finite"),
         (dict(mu_a_t0=-1.0), "mu_a_t0 = -1.0 is outside its valid range"),
     ]
     for changes, message in cases:

@@ -163,3 +163,23 @@ def test_a_beating_start_gives_analysed_points(beating_free_run, tmp_path):
     assert np.all(ds.n_beats.values >= 2)
     assert np.all(np.isfinite(ds.amplitude.values))
     assert np.all(ds.frequency.values > 0)
+
+
+@pytest.mark.xfail(strict=False, reason="measured on the stored loop (gallery/data/loop_Sp4.nc, "
+                   "Nf = 61, D = 3.33e-3): both branches leave mode 1 between mu_a = 10000 and "
+                   "11000 and no mu_a holds both modes; the article's loop spans 5500-10000")
+def test_the_stored_loop_at_sp_4_is_bistable():
+    """The article's Fig. 5: at Sp = 4 the up branch keeps mode 1 to mu_a ~ 10000 and the
+    down branch keeps mode 2 down to ~ 5500, so over 6000..10000 the two branches hold
+    different modes and the mode-2 amplitude is lower. Read from the loop that
+    ``sperm hysteresis`` wrote (the command is in gallery/plot_hysteresis.py)."""
+    from pathlib import Path
+
+    loop = xr.load_dataset(Path(__file__).resolve().parents[1] / "gallery" / "data"
+                           / "loop_Sp4.nc")
+    up = loop["mode"].sel(branch="up")
+    down = loop["mode"].sel(branch="down")
+    both = (up == 1.0) & (down == 2.0)
+    assert int(both.sum()) >= 3, both.values
+    assert float((loop.amplitude.sel(branch="up") - loop.amplitude.sel(branch="down"))
+                 .where(both).min()) > 0.02

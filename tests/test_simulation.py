@@ -231,7 +231,8 @@ def test_flagellum_entering_the_head_stops_the_run_with_a_diagnosis():
     contact = Simulation(p, initial=start(1.02), progress=False).stepper.y
     inside = sim.swimmer.head_contact(contact)
     a1 = p.head_semi_axes[0]
-    assert inside.size > 0 and np.all(s[inside] > 1.0 - 2.0 * a1 / 1.02 - 0.05), s[inside]
+    assert inside.size > 0
+    assert np.all(s[inside] > 1.0 - 2.0 * a1 / 1.02 - 0.05), s[inside]
     sim.stepper.history[-1] = (contact, sim.stepper.lag)  # the step that went inside
     with pytest.raises(SimulationError, match=r"entered the head \(\d+ nodes, s = 0\.[89].*"
                                               r"no contact forces; nothing was saved"):

@@ -259,7 +259,8 @@ def test_neutral_rigid_rotation_is_recognised_and_excluded(base, radius):
     assert np.min(np.abs(deflated)) > 0.1
     for value in deflated[:10]:
         assert nearest(full, value) == pytest.approx(value, rel=1e-8)
-    assert not st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), base="clamped").has_neutral_mode
+    clamped = st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), base="clamped")
+    assert not clamped.has_neutral_mode
 
 
 def test_mode_shapes_solve_the_pencil():
@@ -278,7 +279,8 @@ def test_mode_shapes_solve_the_pencil():
 
 # -- thresholds -------------------------------------------------------------
 def test_thresholds_are_sign_changes_and_grow_with_Sp():
-    found = [st.thresholds(Params(D=0.0, Sp=sp, mu_a=0.0), mu_a_max=20000.0) for sp in (4.0, 8.0, 12.0)]
+    found = [st.thresholds(Params(D=0.0, Sp=sp, mu_a=0.0), mu_a_max=20000.0)
+             for sp in (4.0, 8.0, 12.0)]
     for t in found:
         params = Params(D=0.0, Sp=t.Sp, mu_a=0.0)
         problem = st.LinearisedSwimmer(params)

@@ -173,7 +173,8 @@ def test_two_modes_at_one_sperm_number(low_activity_run, mode_two_run):
 
     one = sperm.analyze(low_activity_run)
     two = sperm.analyze(mode_two_run, transient=MODE_TWO_TRANSIENT)
-    assert one["oscillating"] and two["oscillating"], (one["reason"], two["reason"])
+    assert one["oscillating"], one["reason"]
+    assert two["oscillating"], two["reason"]
     assert two["n_beats"] >= 4, two
     assert one["concavity"] < -3 * one["concavity_stderr"], one
     assert two["concavity"] > 3 * two["concavity_stderr"], two
@@ -189,7 +190,8 @@ def test_mode_two_rotates_the_head_less_than_mode_one(free_beat, mode_two_run):
 
     _, one = free_beat
     two = sperm.analyze(mode_two_run, transient=MODE_TWO_TRANSIENT)
-    assert one["mode"] == 1.0 and two["mode"] == 2.0, (one["mode"], two["mode"])
+    assert one["mode"] == 1.0, one["mode"]
+    assert two["mode"] == 2.0, two["mode"]
     assert two["head_rotation"] < 0.7 * one["head_rotation"], (two["head_rotation"],
                                                                one["head_rotation"])
     assert two["wave_number"] > one["wave_number"]

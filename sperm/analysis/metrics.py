@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flowviz import checks
 from flowviz.contract import RunFileError, check_run
 from flowviz.periodic import Periodicity, periodicity
 from sperm.analysis.beat import TRACKED_POINTS, HeadPath, Wave, head_path, travelling_wave
@@ -192,12 +193,8 @@ def analyze_run(
     flowviz.contract.RunFileError (a ValueError)
         naming a missing variable or attribute; ValueError for a bad tau0 or transient.
     """
-    if isinstance(tau0, bool) or not isinstance(tau0, int | float) or not (
-        math.isfinite(tau0) and tau0 > 0
-    ):
-        raise ValueError(f"tau0 = {tau0!r} must be a positive number of seconds")
-    if track not in TRACKED_POINTS:
-        raise ValueError(f"track = {track!r} is not one of {TRACKED_POINTS}")
+    checks.positive("tau0", tau0)
+    checks.choice("track", track, TRACKED_POINTS)
     ds, name = _open(source)
     check_run(ds, need=ANALYSIS_VARIABLES, source=name)
     base = str(ds.attrs.get("base", "free"))
@@ -267,9 +264,10 @@ def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = Non
     amplitude, amplitude_max, speed, wave_direction (str), wave_number, mode
     (1.0, 2.0 or NaN, from the junction's path), concavity, concavity_stderr,
     head_rotation (range of the head angle over a beat, rad), track (the
-    point whose path gives amplitude, speed and concavity), pca_variance (fraction captured by the first
-    two PCA modes), pca_variance_1, pca_variance_2, efficiency, energy_residual,
-    energy_closure, active_work, dissipated_work (per beat), head_drag (C_f).
+    point whose path gives amplitude, speed and concavity), pca_variance
+    (fraction captured by the first two PCA modes), pca_variance_1,
+    pca_variance_2, efficiency, energy_residual, energy_closure, active_work,
+    dissipated_work (per beat), head_drag (C_f).
     Never raises on a run that does not oscillate (oscillating = False, NaN
     metrics); see :func:`analyze_run` for the parameters and errors.
     """

@@ -55,6 +55,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from flowviz import checks
 from sperm import dynein
 from sperm.hydro.exact import prolate_spheroid_resistance
 from sperm.params import ParameterError, Params
@@ -112,9 +113,7 @@ def chebyshev_collocation(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     MATLAB*, cheb.m, mapped from [-1, 1]); w the Clenshaw-Curtis weights, so
     that w @ f integrates the interpolant of f over [0, 1]. Arrays are read-only.
     """
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 4:
-        raise ParameterError(f"n_cheb = {n!r} must be an integer in [4, inf)")
-    n = int(n)
+    n = checks.integer("n_cheb", n, 4, error=ParameterError)
     j = np.arange(n)
     m = n - 1
     x = np.cos(np.pi * j / m)
@@ -184,11 +183,7 @@ def head_friction_factors(a1: float, a2: float, form: str = "exact") -> tuple[fl
 
 
 def _is_number(value) -> bool:
-    return (
-        not isinstance(value, bool)
-        and isinstance(value, int | float | np.floating | np.integer)
-        and math.isfinite(value)
-    )
+    return checks.is_number(value) and math.isfinite(value)
 
 
 def _resolve_head(
@@ -231,16 +226,9 @@ def _resolve_head(
 def _check_inputs(params: Params, base: str, n_cheb: int, head_friction: str) -> None:
     if not isinstance(params, Params):
         raise ParameterError(f"params must be a sperm.Params, got {type(params).__name__}")
-    if base not in BASES:
-        raise ParameterError(f"base = {base!r} is not one of {BASES}")
-    if head_friction not in HEAD_FRICTION:
-        raise ParameterError(f"head_friction = {head_friction!r} is not one of {HEAD_FRICTION}")
-    if (
-        isinstance(n_cheb, bool)
-        or not isinstance(n_cheb, int | np.integer)
-        or not 8 <= n_cheb <= 512
-    ):
-        raise ParameterError(f"n_cheb = {n_cheb!r} must be an integer in [8, 512]")
+    checks.choice("base", base, BASES, error=ParameterError)
+    checks.choice("head_friction", head_friction, HEAD_FRICTION, error=ParameterError)
+    checks.integer("n_cheb", n_cheb, 8, 512, error=ParameterError)
 
 
 @dataclass(frozen=True)
@@ -433,11 +421,7 @@ class LinearisedSwimmer:
     def _mu_a(self, mu_a: float | None) -> float:
         if mu_a is None:
             return self.params.mu_a
-        if isinstance(mu_a, bool) or not isinstance(mu_a, int | float | np.floating | np.integer):
-            raise ParameterError(f"mu_a must be a number, got {mu_a!r}")
-        if not (math.isfinite(mu_a) and mu_a >= 0.0):
-            raise ParameterError(f"mu_a = {mu_a!r} is outside its valid range [0, inf)")
-        return float(mu_a)
+        return checks.number("mu_a", mu_a, 0.0, error=ParameterError)
 
     # -- eigenvalues ----------------------------------------------------
     def eigenvalues(
@@ -553,14 +537,8 @@ class LinearisedSwimmer:
         bifurcation, refined by brentq on :meth:`_second_indicator`. A
         threshold not bracketed in the range is None.
         """
-        if not (
-            isinstance(mu_a_max, int | float | np.floating | np.integer)
-            and math.isfinite(mu_a_max)
-            and mu_a_max > 0
-        ):
-            raise ParameterError(f"mu_a_max = {mu_a_max!r} must be a positive finite number")
-        if isinstance(n_scan, bool) or not isinstance(n_scan, int) or n_scan < 2:
-            raise ParameterError(f"n_scan = {n_scan!r} must be an integer in [2, inf)")
+        checks.positive("mu_a_max", mu_a_max, error=ParameterError)
+        checks.integer("n_scan", n_scan, 2, error=ParameterError)
         grid = np.concatenate([[0.0], np.geomspace(mu_a_max / 1000.0, mu_a_max, n_scan)])
         sp = self.params.Sp
         growth = [self.dominant(grid[0])]

@@ -26,6 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flowviz import checks
+
 __all__ = ["SpheroidResistance", "prolate_spheroid_resistance"]
 
 #: below this eccentricity the denominators are summed from their Taylor series
@@ -105,12 +107,7 @@ def prolate_spheroid_resistance(a1: float, a2: float) -> SpheroidResistance:
         In the swimmer's scaling a body moving at v feels (Sp^4/xi_perp) R v / (8 pi)
         (docs/model.md, sections 1 and 3).
     """
-    for name, value in (("a1", a1), ("a2", a2)):
-        if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-            raise ValueError(f"{name} must be a number, got {value!r}")
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} = {value!r} must be a positive finite semi-axis")
-    a1, a2 = float(a1), float(a2)
+    a1, a2 = checks.positive("a1", a1), checks.positive("a2", a2)
     if a2 > a1:
         raise ValueError(
             f"a2 = {a2!r} must not exceed a1 = {a1!r} (prolate spheroid, a1 >= a2 > 0)"

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
+from flowviz import checks
 from flowviz.quadrature import HEAD_RULE, SingleLayer
 from sperm.hydro.mesh import (
     JUNCTION_VERTEX,
@@ -149,11 +150,9 @@ class HeadModel:
         factors, "single" applies A_inv32 (float32 product, float64 result).
         """
         w = self._field("velocity", velocity).reshape(-1)
-        if precision == "double":
+        if checks.precision(precision) == "double":
             return scipy.linalg.lu_solve(self.lu, w).reshape(-1, 3)
-        if precision == "single":
-            return (self.A_inv32 @ w.astype(np.float32)).astype(np.float64).reshape(-1, 3)
-        raise ValueError(f"precision must be 'double' or 'single', got {precision!r}")
+        return (self.A_inv32 @ w.astype(np.float32)).astype(np.float64).reshape(-1, 3)
 
     def rigid_velocity(self, translation, rotation, point=None) -> np.ndarray:
         """U + Omega x (x_i - point) at the collocation points, (Nh, 3); point defaults to 0."""

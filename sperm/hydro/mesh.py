@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from flowviz import checks
 from sperm.params import HEAD_MESH_SIZES
 
 __all__ = [
@@ -41,11 +42,9 @@ def check_semi_axes(semi_axes) -> tuple[float, float, float]:
     axes = np.asarray(semi_axes, dtype=object)
     if axes.shape != (3,):
         raise ValueError(f"semi_axes must be three numbers (a1, a2, a3), got {semi_axes!r}")
-    values = []
-    for value in axes:
-        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-            raise ValueError(f"semi_axes must be three numbers, got {semi_axes!r}")
-        values.append(float(value))
+    if not all(checks.is_number(value) for value in axes):
+        raise ValueError(f"semi_axes must be three numbers, got {semi_axes!r}")
+    values = [float(value) for value in axes]
     a1, a2, a3 = values
     if not all(math.isfinite(a) and a > 0 for a in values):
         raise ValueError(f"semi_axes = {semi_axes!r} must be positive finite numbers")
@@ -57,13 +56,9 @@ def check_semi_axes(semi_axes) -> tuple[float, float, float]:
 
 
 def _check_size(n_triangles) -> int:
-    if isinstance(n_triangles, bool) or not isinstance(n_triangles, int | np.integer):
+    if not checks.is_integer(n_triangles):
         raise ValueError(f"n_triangles must be one of {HEAD_MESH_SIZES}, got {n_triangles!r}")
-    if int(n_triangles) not in HEAD_MESH_SIZES:
-        raise ValueError(
-            f"n_triangles = {n_triangles!r} is not an offered mesh size {HEAD_MESH_SIZES}"
-        )
-    return int(n_triangles)
+    return checks.choice("n_triangles", int(n_triangles), HEAD_MESH_SIZES)
 
 
 def _icosahedron() -> tuple[np.ndarray, np.ndarray]:
