@@ -4,7 +4,7 @@
 ``moments``, not ``multipoles``, so that importing it never shadows the function
 (as ``sperm.sweeps`` and ``sperm.sweep``).
 
-The published article's Eqs. 40-41 (``../shared/paper/PUBLISHED.md`` §4): with
+The published article's Eqs. 40-41 (docs/model.md §11.6): with
 f_f the flagellum's force per length and f_h the head's traction, both exerted
 ON the fluid (docs/model.md §1), and x_c the centre of volume of head plus
 flagellum,
