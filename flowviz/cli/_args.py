@@ -1,5 +1,5 @@
 """What the flowviz sub-commands share: the parser of a command on one run file, the
-refusal to replace an output, and the grid selection options.
+refusal to replace an output, the grid selection options and the beat window.
 
 ``flowviz field``, ``flowviz movie`` and ``flowviz export`` choose the grid's
 plane, its frame and the saved times the same way; each adds its own
@@ -37,6 +37,17 @@ def add_selection_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time", type=float, nargs=2, metavar=("T0", "T1"),
                    help="saved times in [T0, T1] only (units of tau0; default all)")
     p.add_argument("--stride", type=int, default=1, help="every STRIDE-th selected time")
+
+
+def add_beat_window_options(p: argparse.ArgumentParser) -> None:
+    """--period, --n-periods and --transient: the whole beats a beat average uses
+    (flowviz.periodic; ``flowviz decay`` and ``flowviz multipoles``)."""
+    p.add_argument("--period", type=float, default=None,
+                   help="beat period in tau0 (default: detected from phi)")
+    p.add_argument("--n-periods", type=int, default=None,
+                   help="whole beats averaged (default: all after the transient)")
+    p.add_argument("--transient", type=float, default=None,
+                   help="initial time discarded in tau0 (default: automatic)")
 
 
 def time_window(args: argparse.Namespace):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from flowviz.cli._args import run_command
+from flowviz.cli._args import add_beat_window_options, run_command
 
 
 def add_parser(subparsers) -> None:
@@ -28,12 +28,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--r-max", type=float, default=1000.0,
                    help="end of the fitted range in L (default 1000)")
     p.add_argument("--n-r", type=int, default=40, help="points per ray (default 40)")
-    p.add_argument("--period", type=float, default=None,
-                   help="beat period in tau0 (default: detected from phi)")
-    p.add_argument("--n-periods", type=int, default=None,
-                   help="whole beats averaged (default: all after the transient)")
-    p.add_argument("--transient", type=float, default=None,
-                   help="initial time discarded in tau0 (default: automatic)")
+    add_beat_window_options(p)
     p.set_defaults(func=run)
 
 

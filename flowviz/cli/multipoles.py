@@ -15,7 +15,7 @@ import json
 
 import numpy as np
 
-from flowviz.cli._args import refuse_existing, run_command
+from flowviz.cli._args import add_beat_window_options, refuse_existing, run_command
 
 
 def add_parser(subparsers) -> None:
@@ -27,12 +27,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("-o", "--output", default=None,
                    help="netCDF file of the time series (D, K, their parts, lab and body frame)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
-    p.add_argument("--period", type=float, default=None,
-                   help="beat period in tau0 (default: detected from phi)")
-    p.add_argument("--n-periods", type=int, default=None,
-                   help="whole beats averaged (default: all after the transient)")
-    p.add_argument("--transient", type=float, default=None,
-                   help="initial time discarded in tau0 (default: automatic)")
+    add_beat_window_options(p)
     p.set_defaults(func=run)
 
 
