@@ -88,6 +88,19 @@ class Setup:
         subprocess.run(command, check=True)
         return xr.load_dataset(out / "summary.nc")
 
+    def beat_window(self, ds, max_beats: int | None = None) -> dict:
+        """The period, n_periods and transient keywords of a beat average of run ``ds``:
+        its last whole beats (sperm.analysis; at most ``max_beats``), or its second half
+        as one "period" for a run that does not beat (e.g. at --tiny)."""
+        from sperm.analysis import analyze_run
+
+        beat = analyze_run(ds).beat
+        if beat.oscillating:
+            n = beat.n_beats if max_beats is None else min(max_beats, beat.n_beats)
+            return {"period": beat.period, "n_periods": n, "transient": None}
+        t = ds["time"].values
+        return {"period": 0.5 * (t[-1] - t[0]), "n_periods": 1, "transient": None}
+
     def mark_failed(self, ax, summary) -> None:
         """Cross out the (mu_a, Sp) points of a sweep map whose run failed (e.g. blew up)."""
         failed = summary["status"] == "failed"

@@ -21,16 +21,10 @@ from _common import setup
 
 from flowviz.decay import decay_profile
 from flowviz.plot import DECAY_PROFILE_RANGE, plot_decay, plot_mean
-from sperm.analysis import analyze_run
 
 run = setup(__doc__)
 ds = run.run("Sp5_mu_a8000", Sp=5.0, mu_a=8000.0)
-beat = analyze_run(ds).beat
-t = ds["time"].values
-if beat.oscillating:
-    window = {"period": beat.period, "n_periods": min(2, beat.n_beats), "transient": None}
-else:
-    window = {"period": 0.5 * (t[-1] - t[0]), "n_periods": 1, "transient": None}
+window = run.beat_window(ds, max_beats=2)
 
 # %%
 profile = decay_profile(ds, *DECAY_PROFILE_RANGE, 20 if run.tiny else 60, **window)

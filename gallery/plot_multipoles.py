@@ -23,16 +23,10 @@ from _common import setup
 
 from flowviz.moments import multipole_summary, multipoles
 from flowviz.plot import plot_multipoles
-from sperm.analysis import analyze_run
 
 run = setup(__doc__)
 ds = run.run("Sp5_mu_a8000", Sp=5.0, mu_a=8000.0)
-beat = analyze_run(ds).beat
-t = ds["time"].values
-if beat.oscillating:
-    window = {"period": beat.period, "n_periods": beat.n_beats, "transient": None}
-else:
-    window = {"period": 0.5 * (t[-1] - t[0]), "n_periods": 1, "transient": None}
+window = run.beat_window(ds)
 
 # %%
 m = multipoles(ds, **window)

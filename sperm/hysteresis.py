@@ -34,7 +34,15 @@ import numpy as np
 from flowviz import checks
 from sperm.io import open_run, read_attrs, run_progress, state_at
 from sperm.params import ParameterError, Params
-from sperm.sweeps import RUN_ERRORS, _check_cluster, _values, dask_client, run_to, write_atomic
+from sperm.sweeps import (
+    RUN_ERRORS,
+    _check_cluster,
+    _values,
+    dask_client,
+    gather,
+    run_to,
+    write_atomic,
+)
 
 __all__ = [
     "BRANCHES",
@@ -241,8 +249,6 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
     ``t_start``, ``t_reached`` (also written to ``out/loop.nc``). The down branch's
     top point is the up branch's (the same run file).
     """
-    from dask.distributed import as_completed
-    from tqdm.auto import tqdm
 
     from sperm import __version__
 
@@ -275,7 +281,6 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
     options = dict(beats=beats, transient=float(transient), max_time=float(max_time),
                    track=track, flush_every=flush_every)
 
-    results: dict[tuple[float, str, float], dict] = {}
     with dask_client(workers, scheduler) as client:
         futures = {}
         for s in sp_values:
@@ -289,19 +294,10 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
                                          **options, retries=retries, pure=False,
                                          key=f"sperm-loop-{name}-{os.getpid()}")
                 futures[previous] = (s, branch, m)
-        bar = tqdm(total=len(futures), desc="hysteresis", unit="point", disable=not progress)
-        with bar:
-            for fut in as_completed(futures):
-                point = futures[fut]
-                if fut.status == "error":
-                    err = fut.exception()
-                    results[point] = {**dict.fromkeys((*LOOP_METRICS, "t_start", "t_reached"),
-                                                      math.nan),
-                                      "status": "failed", "error": f"{type(err).__name__}: {err}",
-                                      "action": "", "file": point_file_name(*point)}
-                else:
-                    results[point] = fut.result()
-                bar.update(1)
+        results = gather(futures, lambda point, error: {
+            **dict.fromkeys((*LOOP_METRICS, "t_start", "t_reached"), math.nan),
+            "status": "failed", "error": error, "action": "", "file": point_file_name(*point)},
+            desc="hysteresis", unit="point", progress=progress)
     for s in sp_values:  # the down branch starts at the top point: the same run
         results[(s, "down", mu_values[-1])] = results[(s, "up", mu_values[-1])]
 

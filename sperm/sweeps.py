@@ -168,6 +168,28 @@ def dask_client(workers: int = 2, scheduler: str | None = None):
             cluster.close()
 
 
+def gather(futures: Mapping, failed, *, desc: str, unit: str, progress: bool) -> dict:
+    """The results of dask ``futures`` (future -> point) as they complete, with a progress bar.
+
+    A task that raised (after its retries) gives ``failed(point, "Type: message")``
+    instead of its result: recorded, not fatal.
+    """
+    from dask.distributed import as_completed
+    from tqdm.auto import tqdm
+
+    results = {}
+    with tqdm(total=len(futures), desc=desc, unit=unit, disable=not progress) as bar:
+        for fut in as_completed(futures):
+            point = futures[fut]
+            if fut.status == "error":
+                err = fut.exception()
+                results[point] = failed(point, f"{type(err).__name__}: {err}")
+            else:
+                results[point] = fut.result()
+            bar.update(1)
+    return results
+
+
 def write_atomic(ds, path: Path) -> None:
     """Write the Dataset ``ds`` to ``path`` through a temporary file and os.replace."""
     tmp = path.with_name(f".{path.name}.tmp")
@@ -244,8 +266,6 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
     "failed"), ``error`` (the message of a failed run), ``action`` and
     ``t_reached``; e.g. ``ds.frequency.plot()``.
     """
-    from dask.distributed import as_completed
-    from tqdm.auto import tqdm
 
     from sperm import __version__
 
@@ -261,7 +281,6 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
     directory.mkdir(parents=True, exist_ok=True)
 
     points = [(s, m) for s in sp_values for m in mu_values]
-    results: dict[tuple[float, float], dict] = {}
     with dask_client(workers, scheduler) as client:
         futures = {}
         for s, m in points:
@@ -270,17 +289,9 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
                                 flush_every, retries=retries, pure=False,
                                 key=f"sperm-run-{run_file_name(s, m)}-{os.getpid()}")
             futures[fut] = (s, m)
-        bar = tqdm(total=len(points), desc="sweep", unit="run", disable=not progress)
-        with bar:
-            for fut in as_completed(futures):
-                point = futures[fut]
-                if fut.status == "error":
-                    err = fut.exception()
-                    results[point] = {"status": "failed", "error": f"{type(err).__name__}: {err}",
-                                      "action": "", "t_reached": math.nan}
-                else:
-                    results[point] = fut.result()
-                bar.update(1)
+        results = gather(futures, lambda point, error: {
+            "status": "failed", "error": error, "action": "", "t_reached": math.nan},
+            desc="sweep", unit="run", progress=progress)
 
     attrs = {
         "title": "sperm (Sp, mu_a) sweep: beat metrics of each run (sperm.analyze)",

@@ -22,8 +22,10 @@ import sys
 
 from sperm.cli._args import parse_float, parse_list, parse_origin
 from sperm.cli.run import (
+    add_cluster_options,
     add_param_options,
     add_run_options,
+    cluster_options,
     flush_every,
     params_fields,
     parse_count,
@@ -57,9 +59,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--track", default=None,
                    help="the point of the head whose path is analysed (sperm analyze --track)")
     p.add_argument("--json", action="store_true", help="print the loop table as JSON")
-    p.add_argument("--workers", default="2", help="worker processes of the local cluster")
-    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
-    p.add_argument("--retries", default="2", help="extra attempts of a task that raises")
+    add_cluster_options(p)
     add_param_options(p)
     add_run_options(p)
     p.set_defaults(func=run)
@@ -150,9 +150,7 @@ def _loop(args: argparse.Namespace, fields: dict, start):
         max_time=parse_float(args.max_time, "--max-time"),
         start=start,
         track=args.track,
-        workers=parse_count(args.workers, "--workers", 1),
-        scheduler=args.scheduler,
-        retries=parse_count(args.retries, "--retries", 0),
+        **cluster_options(args),
         flush_every=flush_every(args),
         progress=args.progress,
     )

@@ -140,6 +140,19 @@ def parse_count(text: str, name: str, lo: int) -> int:
     return int(value)
 
 
+def add_cluster_options(p: argparse.ArgumentParser) -> None:
+    """--workers, --scheduler and --retries of the commands that run on dask."""
+    p.add_argument("--workers", default="2", help="worker processes of the local cluster")
+    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
+    p.add_argument("--retries", default="2", help="extra attempts of a task that raises")
+
+
+def cluster_options(args: argparse.Namespace) -> dict:
+    """The workers, scheduler and retries keywords of sperm.sweep and hysteresis."""
+    return {"workers": parse_count(args.workers, "--workers", 1), "scheduler": args.scheduler,
+            "retries": parse_count(args.retries, "--retries", 0)}
+
+
 def flush_every(args: argparse.Namespace) -> int | None:
     """--flush-every as an int >= 1 (None: the Simulation's default)."""
     return None if args.flush_every is None else parse_count(args.flush_every, "--flush-every", 1)

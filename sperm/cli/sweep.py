@@ -15,11 +15,12 @@ import argparse
 
 from sperm.cli._args import parse_list
 from sperm.cli.run import (
+    add_cluster_options,
     add_param_options,
     add_run_options,
+    cluster_options,
     flush_every,
     params_fields,
-    parse_count,
     t_end_of,
 )
 
@@ -36,9 +37,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--mu-a", dest="mu_a", required=True, help="activities, e.g. 2000:14000:2000")
     p.add_argument("--t-end", dest="t_end", required=True, help="end time of each run (tau0)")
     p.add_argument("--out", required=True, help="directory of the run files and summary.nc")
-    p.add_argument("--workers", default="2", help="worker processes of the local cluster")
-    p.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
-    p.add_argument("--retries", default="2", help="extra attempts of a task that raises")
+    add_cluster_options(p)
     add_param_options(p)
     add_run_options(p)
     p.set_defaults(func=run)
@@ -53,9 +52,7 @@ def run(args: argparse.Namespace) -> int:
         t_end=t_end_of(args),
         out=args.out,
         params=params_fields(args),
-        workers=parse_count(args.workers, "--workers", 1),
-        scheduler=args.scheduler,
-        retries=parse_count(args.retries, "--retries", 0),
+        **cluster_options(args),
         flush_every=flush_every(args),
         progress=args.progress,
     )
