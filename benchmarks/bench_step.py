@@ -1,6 +1,6 @@
 """Time per step of the coupled swimmer, with a breakdown, against the machine's floor.
 
-    /work/venv/bin/python benchmarks/bench_step.py [--nf 101 --nh 320] [--steps 300]
+    python benchmarks/bench_step.py [--nf 101 --nh 320] [--steps 300] [--beats 2]
 
 For each configuration: the time of one SBDF2 step of the free nonlocal swimmer
 (docs/model.md sections 7, 8) and of its parts, and the floor that each part's
@@ -16,11 +16,12 @@ second from flowviz.kernels):
   Nf q Nh pairs in the floor; near rules by the junction extra);
 - kinetics: the implicit motor update.
 
-``--beats T0 T1`` also times the paper's Sp = 4, mu_a = 5820 case at the given
-resolution with the default adaptive steps (docs/model.md §8.6) from t = T0
-(reached first, untimed) to T1, and reports the wall time per beat (period
-2.90 at Nf = 101), the accepted and rejected steps, and the same span with
-fixed steps dt = 1e-3 for comparison.
+``--beats N`` also times N beats of three cases at the given resolution and the
+default adaptive steps (docs/model.md §8.6), each after its transient from rest:
+Sp = 4 at mu_a = 5820 (mode 1), Sp = 4 at 11928 (mode 2) and Sp = 8 at 4000. It
+prints seconds, accepted and rejected steps per beat, and the projected wall
+time of a 12 Sp x 15 mu_a x 20-beat map on 2 workers. ``--tol``, ``--dt`` and
+``--scheme`` change those Params fields for the timed cases.
 """
 
 from __future__ import annotations
@@ -93,26 +94,54 @@ def bench(nf: int, nh: int, steps: int) -> None:
           f"step / floor = {t_step / floor:.1f} (the single layer's near rules are extra)")
 
 
-def bench_beats(nf: int, nh: int, t0: float, t1: float, period: float = 2.90) -> None:
-    """Wall time per beat of Sp = 4, mu_a = 5820 over [t0, t1], adaptive and fixed steps."""
-    for tol in (Params(Sp=4, mu_a=5820).tol, 0.0):
-        p = Params(Sp=4, mu_a=5820, Nf=nf, Nh=nh, perturbation=0.1, tol=tol)
+#: the three beats of ``--beats`` (issue 13): (label, Sp, mu_a, transient from rest)
+BEAT_CASES = (
+    ("Sp = 4, mode 1", 4.0, 5820.0, 12.0),
+    ("Sp = 4, mode 2", 4.0, 11928.0, 16.0),
+    ("Sp = 8", 8.0, 4000.0, 12.0),
+)
+#: the time (tau0) after the transient from which each case's period is measured
+PERIOD_WINDOW = 6.0
+#: the map whose wall time ``--beats`` projects: Sp values x mu_a values x beats per point
+MAP_SHAPE = (12, 15, 20)
+
+
+def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, **fields) -> None:
+    """Seconds and steps per beat of BEAT_CASES at the defaults (docs/model.md §8.6).
+
+    Each case runs from rest through its transient (untimed), then ``beats`` beats
+    of its own period (timed); the period is the analysis' own (sperm.analysis).
+    The projected wall time is that of a map of MAP_SHAPE (Sp x mu_a x beats, the
+    transients not counted) at this case's cost per beat on ``workers`` workers.
+    """
+    from sperm.analysis import analyze
+
+    n_sp, n_mu, n_beats = MAP_SHAPE
+    for label, sp, mu_a, transient in BEAT_CASES:
+        p = Params(Sp=sp, mu_a=mu_a, Nf=nf, Nh=nh, **fields)
         sim = Simulation(p, progress=False)
         try:
-            sim.run(t0)
+            sim.run(transient)
+            ds = sim.run(transient + PERIOD_WINDOW)  # the period, from two or more beats
+            period = float(analyze(ds, transient=transient)["period"])
+            if not np.isfinite(period):
+                print(f"  {label}: not oscillating by t = {transient + PERIOD_WINDOW:g}")
+                continue
             steps, rejected = sim.step_count, sim.stepper.n_rejected
             start = time.perf_counter()
-            sim.run(t1)
+            sim.run(sim.time + beats * period)
         except SimulationError as err:
-            print(f"  tol = {tol:g}: {err}")
+            print(f"  {label}: {err}")
             continue
         wall = time.perf_counter() - start
-        beats = (t1 - t0) / period
-        n_acc = sim.step_count - steps
-        n_rej = sim.stepper.n_rejected - rejected
-        print(f"  tol = {tol:g}: {wall / beats:.2f} s per beat ({n_acc / beats:.0f} steps + "
-              f"{n_rej / beats:.0f} rejected per beat, {1e3 * wall / (n_acc + n_rej):.3f} ms "
-              f"per solve)")
+        n_acc = (sim.step_count - steps) / beats
+        n_rej = (sim.stepper.n_rejected - rejected) / beats
+        per_beat = wall / beats
+        projected = n_sp * n_mu * n_beats * per_beat / workers
+        print(f"  {label} (mu_a = {mu_a:g}, period {period:.3f}): {per_beat:.2f} s per beat, "
+              f"{n_acc:.0f} steps + {n_rej:.0f} rejected per beat, "
+              f"{1e3 * wall / ((n_acc + n_rej) * beats):.3f} ms per solve; a "
+              f"{n_sp} x {n_mu} x {n_beats}-beat map: {projected / 3600:.2f} h on {workers} workers")
 
 
 def main() -> None:
@@ -120,13 +149,18 @@ def main() -> None:
     parser.add_argument("--nf", type=int, nargs="*", default=[101, 201])
     parser.add_argument("--nh", type=int, nargs="*", default=[320, 1280])
     parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--beats", type=float, nargs=2, metavar=("T0", "T1"), default=None,
-                        help="also time [T0, T1] of the Sp = 4, mu_a = 5820 run (e.g. 6 12)")
+    parser.add_argument("--beats", type=float, default=None, metavar="N",
+                        help="also time N beats of each of the three BEAT_CASES (e.g. 2)")
+    parser.add_argument("--tol", type=float, default=None, help="Params.tol of --beats")
+    parser.add_argument("--dt", type=float, default=None, help="Params.dt of --beats")
+    parser.add_argument("--scheme", default=None, help="Params.scheme of --beats")
     args = parser.parse_args()
     for nf, nh in zip(args.nf, args.nh, strict=True):
         bench(nf, nh, args.steps)
         if args.beats is not None:
-            bench_beats(nf, nh, *args.beats)
+            fields = {k: v for k, v in (("tol", args.tol), ("dt", args.dt),
+                                        ("scheme", args.scheme)) if v is not None}
+            bench_beats(nf, nh, args.beats, **fields)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,9 @@ HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 BASE_CONDITIONS = ("free", "clamped")
 #: default local error tolerance of the adaptive time steps (docs/model.md §8.6)
 TOL_DEFAULT = 4e-4
+#: default time between evaluations of the disturbance velocity u^d (units tau0): the
+#: multirate lag of docs/model.md §8.7 (0 evaluates it after every step)
+LAG_INTERVAL_DEFAULT = 5e-3
 #: default motor diffusivity (units L^2 / tau0): a third of the 1e-2 that removes the
 #: second swimming mode, the largest of the values studied that keeps it (docs/model.md §15)
 D_DEFAULT = 3.33e-3
@@ -35,6 +38,7 @@ HYDRODYNAMICS = ("nonlocal", "local")
 
 
 _FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "epsilon", "dt", "tol",
+                 "lag_interval",
                  "perturbation", "mu_a_rate", "mu_a_t0")
 
 
@@ -85,6 +89,11 @@ class Params:
     tol : float
         Local error tolerance of the adaptive steps (docs/model.md §8.6), in
         [0, 0.1]; 0 for fixed steps dt. Default TOL_DEFAULT.
+    lag_interval : float
+        Time between evaluations of the disturbance velocity u^d = K[f] + H[f_h]
+        (units of tau0), in [0, 0.1]: in between, the steps extrapolate it in time
+        from its last evaluations (docs/model.md §8.7); 0 evaluates it after
+        every step, the paper's lag. Default LAG_INTERVAL_DEFAULT.
     save_every : int
         Records are saved every save_every * dt of time (every save_every
         steps when tol = 0), >= 1. Default 20.
@@ -125,6 +134,7 @@ class Params:
     Nh: int = 320
     dt: float = 1e-3
     tol: float = TOL_DEFAULT
+    lag_interval: float = LAG_INTERVAL_DEFAULT
     save_every: int = 20
     base: str = "free"
     hydrodynamics: str = "nonlocal"
@@ -176,6 +186,7 @@ class Params:
         number("epsilon", 0.0, 0.1, lo_open=True)
         number("dt", 0.0, 0.1, lo_open=True)
         number("tol", 0.0, 0.1, lo_open=False)
+        number("lag_interval", 0.0, 0.1, lo_open=False)
         number("perturbation", 0.0, inf, lo_open=False, hi_open=True)
         for name, lo in (("Nf", 11), ("save_every", 1), ("seed", 0)):
             checks.integer(name, getattr(self, name), lo, error=ParameterError)
@@ -339,6 +350,8 @@ class Params:
         for key in ("Nf", "Nh", "save_every", "seed"):
             if key in data:
                 data[key] = int(data[key])
+        if "tol" in data and "lag_interval" not in data:
+            data["lag_interval"] = 0.0  # a file written before the multirate lag
         return cls.from_dict(data)
 
     @classmethod

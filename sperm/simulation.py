@@ -135,6 +135,7 @@ class Simulation:
             checkpoint, works = self._continuation(initial)
         if checkpoint is not None:
             history, sizes, controller, self.step_count, self._time = self._restore(checkpoint)
+            lag_points = self._restore_lag_points(checkpoint)
             self._work = np.array(checkpoint["work"], dtype=np.float64)
         else:
             if initial is None:
@@ -146,6 +147,7 @@ class Simulation:
             self._time = initial.time if isinstance(initial, RunState) else 0.0
             self.swimmer.set_time(self._time)
             history, sizes, controller = [(y0, self._initial_disturbance(y0))], [], [None, None]
+            lag_points = None
             self.step_count = 0
             self._work = None  # set from the first record, below
         # a resumed run has saved its record at the current time; any other starts with one
@@ -154,7 +156,8 @@ class Simulation:
         self._next_save = self._save_index_after(self._time)
         self.stepper = Stepper(self.scheme, self.swimmer, params.dt, history, step_sizes=sizes,
                                tol=params.tol, next_step=controller[0],
-                               last_error=controller[1], prepare=self._prepare_step)
+                               last_error=controller[1], prepare=self._prepare_step,
+                               lag_interval=params.lag_interval, lag_points=lag_points)
         self.swimmer.set_time(self._time)
         if self._work is None:
             first = self.swimmer.record(*history[0])
@@ -230,6 +233,19 @@ class Simulation:
             stacklevel=3,
         )
         return np.zeros((sw.nf, 3))
+
+    def _restore_lag_points(self, checkpoint: dict[str, Any]):
+        """The multirate lag's evaluations of a checkpoint (§8.7), or None if it has none
+        (written before lag_interval existed: the newest level's u^d then counts as
+        an evaluation of age 0)."""
+        if "lag_ages" not in checkpoint or "lag_values" not in checkpoint:
+            return None
+        ages = np.asarray(checkpoint["lag_ages"], dtype=np.float64)
+        values = np.asarray(checkpoint["lag_values"], dtype=np.float64)
+        if ages.ndim != 1 or values.shape != (ages.size, self.params.Nf, 3) or ages.size == 0:
+            raise ValueError(f"checkpoint lag_ages {ages.shape} / lag_values {values.shape} do "
+                             f"not fit Nf = {self.params.Nf}")
+        return list(zip(ages, values, strict=True))
 
     def _restore(self, checkpoint: dict[str, Any]):
         """(history, step sizes, controller, step count, time) of a checkpoint()."""
@@ -316,7 +332,9 @@ class Simulation:
         (k, Nf, 3) the lagged disturbance velocities u^d that go with them,
         ``step_sizes`` (k - 1) the steps between them, ``controller`` the step
         the adaptive controller tries next and its last error norm (docs/model.md
-        §8.6), and ``work`` (W_a, W_d, P_a, P_d) the
+        §8.6), ``lag_ages`` (m,) and ``lag_values`` (m, Nf, 3) the last
+        evaluations of u^d of the multirate lag (§8.7; newest first, ages back
+        from the last record), and ``work`` (W_a, W_d, P_a, P_d) the
         accumulated works with the powers of the last step.
         """
         st = self.stepper
@@ -328,6 +346,8 @@ class Simulation:
             "disturbance": np.stack([lag for _, lag in st.history]),
             "step_sizes": np.array(st.step_sizes, dtype=np.float64),
             "controller": np.array([st.next_step, st.last_error]),
+            "lag_ages": np.array([a for a, _ in st.lag_points], dtype=np.float64),
+            "lag_values": np.stack([v for _, v in st.lag_points]),
             "work": self._work.copy(),
         }
 

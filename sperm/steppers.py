@@ -35,6 +35,16 @@ with h 0.9 err^(-1/(k+1)) (at most 0.9 h, at least 0.2 h). The PI term damps
 the accept/reject cycles where the step is limited by the stability of the
 explicit parts rather than by accuracy.
 
+Multirate lag (docs/model.md §8.7): with ``lag_interval`` > 0 the lagged
+quantity is not evaluated after every step but only when its newest evaluation
+is ``lag_interval`` old or more; in between, every step uses its extrapolation
+in time of degree k - 1 through the last k evaluations (SBDF2: linear),
+
+    lag(t) = sum_i l_i(t) lag(t_i),   t_i the times of the last k evaluations,   (8.4)
+
+and the level keeps that value. The lag loop then runs on the coarse times t_i
+with the gains of 8.2, and the lag adds an O(lag_interval^k) error.
+
 Schemes are small classes registered by name in SCHEMES; Params.scheme names
 one. A k-step scheme starts with the lower-order members of its family
 (SBDF1, then SBDF2, ...), so it needs no start-up values.
@@ -199,12 +209,20 @@ class Stepper:
     prepare : optional function called with the size h of every attempted step
         before its rate is evaluated, so that a problem with time-dependent
         coefficients sets those of the new level (the swimmer's ramp of mu_a).
+    lag_interval : the multirate lag of Eq. (8.4): the lagged quantity is evaluated
+        only when its newest evaluation is this old (in time) or older; 0
+        (default) evaluates it after every step (Eq. (8.1)).
+    lag_points : the last evaluations of the lagged quantity as (age, value)
+        pairs, newest first, the age counted back from the newest level (at most
+        ``scheme.order`` are kept); default: the newest level's lag, age 0.
+        Only used with lag_interval > 0.
     """
 
     def __init__(self, scheme: Scheme, problem: Problem, dt: float, history,
                  step_sizes: Sequence[float] | None = None, tol: float = 0.0,
                  next_step: float | None = None, last_error: float | None = None,
-                 prepare: Callable[[float], None] | None = None) -> None:
+                 prepare: Callable[[float], None] | None = None,
+                 lag_interval: float = 0.0, lag_points=None) -> None:
         if not history:
             raise ValueError("history must hold at least the initial (y, lag) pair")
         self.scheme = scheme
@@ -226,6 +244,16 @@ class Stepper:
         self.last_error = 1.0 if last_error is None else float(last_error)
         self.prepare = prepare
         self.n_rejected = 0
+        if not (np.isfinite(lag_interval) and lag_interval >= 0.0):
+            raise ValueError(f"lag_interval must be finite and >= 0, got {lag_interval!r}")
+        self.lag_interval = float(lag_interval)
+        if lag_points is None:
+            lag_points = [(0.0, self.history[-1][1])]
+        #: (age, value) of the last evaluations of the lag, newest first (Eq. (8.4))
+        self.lag_points = [(float(a), np.array(v, dtype=np.float64))
+                           for a, v in lag_points][: scheme.order]
+        #: how many times the problem's lag was evaluated
+        self.n_lag_evaluations = 0
 
     @property
     def y(self) -> np.ndarray:
@@ -244,9 +272,10 @@ class Stepper:
         return min(self.dt, self.next_step) if self.tol > 0.0 else self.dt
 
     def _attempt(self, h: float):
-        """A step of size h from the history: (y_new, lag_new, gamma, order used).
+        """A step of size h from the history: (y_new, (lag_new, lag), gamma, order used).
 
-        lag_new is as the problem's rate returned it (maybe a deferred function).
+        lag_new is as the problem's rate returned it (maybe a deferred function),
+        lag the extrapolated lag the step used.
         """
         past = self.history[::-1]
         sizes = [h, *self.step_sizes[::-1]]
@@ -256,16 +285,36 @@ class Stepper:
         lags = [lag for _, lag in past]
         y_expl = _combine(alpha, ys[: len(alpha)])
         y_star = _combine(extrap, ys[: len(extrap)])
-        lag = _combine(extrap, lags[: len(extrap)])
+        if self.lag_interval > 0.0:
+            ages = [-(a + h) for a, _ in self.lag_points]
+            lag = _combine(_extrapolation_weights(ages, 0.0), [v for _, v in self.lag_points])
+        else:
+            lag = _combine(extrap, lags[: len(extrap)])
         hg = gamma * h
         if self.prepare is not None:
             self.prepare(h)
         ydot, lag_new = self.problem.rate(y_star, y_expl, hg, lag)
-        return y_expl + hg * ydot, lag_new, gamma, len(alpha)
+        return y_expl + hg * ydot, (lag_new, lag), gamma, len(alpha)
 
-    def _accept(self, h: float, y_new: np.ndarray, lag_new) -> None:
-        if callable(lag_new):
-            lag_new = lag_new()
+    def _lag_due(self, h: float) -> bool:
+        """Whether the lag is evaluated after an accepted step of size h (Eq. (8.4))."""
+        if self.lag_interval == 0.0:
+            return True
+        points = self.lag_points
+        return len(points) < self.scheme.order or points[0][0] + h >= self.lag_interval
+
+    def _accept(self, h: float, y_new: np.ndarray, lags) -> None:
+        lag_new, lag_used = lags
+        if self._lag_due(h):
+            lag_new = lag_new() if callable(lag_new) else lag_new
+            self.n_lag_evaluations += 1
+            if self.lag_interval > 0.0:
+                older = [(a + h, v) for a, v in self.lag_points]
+                self.lag_points = [(0.0, np.asarray(lag_new, dtype=np.float64)), *older][
+                    : self.scheme.order]
+        else:
+            lag_new = lag_used
+            self.lag_points = [(a + h, v) for a, v in self.lag_points]
         self.history.append((y_new, np.asarray(lag_new, dtype=np.float64)))
         self.step_sizes.append(h)
         keep = self.scheme.steps + 1

@@ -54,6 +54,30 @@ def test_every_scheme_has_its_order(name):
     assert order - 0.15 < slope < order + 0.3, (name, slope, errors)
 
 
+def _riccati_multirate(lag_interval: float, dt: float = 1e-3, t_end: float = 2.0):
+    y0 = np.array([1.0])
+    stepper = Stepper(get_scheme("sbdf2"), _Riccati(), dt, [(y0, y0**2)],
+                      lag_interval=lag_interval)
+    for _ in range(round(t_end / dt)):
+        stepper.step()
+    return abs(stepper.y[0] - 1.0 / (1.0 + t_end)), stepper.n_lag_evaluations
+
+
+def test_multirate_lag_is_second_order_in_its_interval():
+    """Eq. (8.4): the loop evaluated every H only, in between extrapolated linearly in
+    time from its last two evaluations; at a small fixed step the error is the lag's,
+    O(H^2), and the loop (gain 0.7) is evaluated about t_end / H times."""
+    intervals = np.array([0.08, 0.04, 0.02])
+    runs = [_riccati_multirate(H) for H in intervals]
+    errors = np.array([e for e, _ in runs])
+    slope = np.polyfit(np.log(intervals), np.log(errors), 1)[0]
+    assert 1.8 < slope < 2.3, (slope, errors)
+    for H, (_, n) in zip(intervals, runs, strict=True):
+        assert abs(n - 2.0 / H) <= 2, (H, n)
+    every_step, n = _riccati_multirate(0.0)
+    assert n == 2000 and every_step < errors[-1] / 10.0
+
+
 def _riccati_variable_error(n_steps: int, t_end: float = 2.0) -> float:
     """SBDF2 on the Riccati problem, steps h_k proportional to 1 + 0.6 sin(6 pi k / n)."""
     weights = 1.0 + 0.6 * np.sin(6.0 * np.pi * np.arange(n_steps) / n_steps)
