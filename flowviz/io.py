@@ -41,18 +41,30 @@ def open_run(
 ) -> xr.Dataset:
     """Open a run file (or take an open Dataset) and check it holds ``need`` and ``attrs``.
 
+    The one reader of run files: ``sperm.io.open_run`` is this one with every variable
+    and attribute of the contract required, after the check of the format version.
+
     Parameters
     ----------
-    source : path of a netCDF run file, or an xarray Dataset following the contract
-    need : contract variables required (default: those of a flow field)
-    attrs : global attributes required (default: Sp, xi_perp, head_rule)
+    source : str, path-like or xarray.Dataset
+        A netCDF run file, or a Dataset following the contract.
+    need : iterable of str, optional
+        The contract variables required (default: those of a flow field).
+    attrs : iterable of str, optional
+        The global attributes required (default: Sp, xi_perp, head_rule).
+
+    Returns
+    -------
+    xarray.Dataset
+        ``source`` itself if it is a Dataset, else the file opened lazily (closed again
+        if the check fails).
 
     Raises
     ------
     FileNotFoundError
-        if the path does not exist.
+        If the path does not exist.
     flowviz.contract.RunFileError (a ValueError)
-        if the file is not netCDF, or lacks a variable or attribute, naming them.
+        If the file is not netCDF, or lacks a variable or attribute, naming them.
     """
     if isinstance(source, xr.Dataset):
         ds, name = source, "dataset"
@@ -65,8 +77,17 @@ def open_run(
         except (OSError, ValueError) as err:
             raise RunFileError(f"{path} is not a netCDF run file ({err})") from None
         name = path
-    check_run(ds, need=tuple(need), source=name)
-    attrs = tuple(attrs)
+    try:
+        _check(ds, tuple(need), tuple(attrs), name)
+    except RunFileError:
+        if ds is not source:
+            ds.close()
+        raise
+    return ds
+
+
+def _check(ds: xr.Dataset, need: tuple[str, ...], attrs: tuple[str, ...], name: str) -> None:
+    check_run(ds, need=need, source=name)
     missing = [a for a in attrs if a not in ds.attrs]
     if missing:
         raise RunFileError(
@@ -78,4 +99,3 @@ def open_run(
         value = float(ds.attrs[a])
         if not value > 0:
             raise RunFileError(f"{name}: attribute {a} = {value!r} must be > 0")
-    return ds

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from flowviz import checks
+from flowviz.contract import CONVENTIONS
 from sperm.io import open_run, read_attrs, run_progress, state_at
 from sperm.params import ParameterError, Params
 from sperm.sweeps import (
@@ -308,7 +309,7 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
         "start": "rest" if first is None else f"{first['path']}:{first['time']:.17g}",
         "sperm_version": __version__,
         "date_created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "Conventions": "CF-1.10",
+        "Conventions": CONVENTIONS,
     }
     if track is not None:
         attrs["track"] = track

@@ -49,7 +49,20 @@ from typing import Any
 import numpy as np
 
 from flowviz import checks
-from flowviz.contract import CONVENTIONS, STATIC, TIME_SERIES, VARIABLES, RunFileError, check_run
+from flowviz.contract import (
+    AXES,
+    COORDINATES,
+    FORMAT_ATTR,
+    FORMAT_VERSION,
+    REQUIRED,
+    REQUIRED_ATTRS,
+    STATIC,
+    TIME_SERIES,
+    VARIABLES,
+    RunFileError,
+    check_format,
+    run_attrs,
+)
 from sperm.params import Params
 
 __all__ = [
@@ -71,17 +84,12 @@ __all__ = [
     "state_at",
 ]
 
-#: version of the layout written here; files of another version are refused on resume
-FORMAT_VERSION = 1
-#: global attribute holding FORMAT_VERSION
-FORMAT_ATTR = "sperm_run_format"
 #: netCDF group holding the checkpoint of the last record (xarray ignores groups)
 CHECKPOINT_GROUP = "checkpoint"
 #: zlib level of the time series (1: nearly all of the gain of 9 at a fraction of the cost)
 COMPLEVEL = 1
 #: static variables the writer needs, in the order written
 STATIC_NAMES = ("s", *(v.name for v in STATIC))
-_AXES = ("x", "y", "z")
 #: a requested record time matches a record within this fraction of the record interval
 TIME_MATCH = 1e-6
 
@@ -369,32 +377,24 @@ class RunWriter:
         for dim, size in self._sizes.items():
             # netCDF has no fixed dimension of length 0 (a run without a head): unlimited
             nc.createDimension(dim, size if size > 0 else None)
-        attrs = {
-            "Conventions": CONVENTIONS,
-            "title": f"sperm swimmer run, Sp = {p.Sp:g}, mu_a = {p.mu_a:g}, base {p.base}",
-            "history": _history_line("created"),
-            "source": "sperm (chemomechanical sperm swimmer, Li et al.)",
-            "sperm_version": __version__,
-            "git_commit": _git_commit(),
-            "date_created": _now(),
-            FORMAT_ATTR: FORMAT_VERSION,
-            "head_rule": HEAD_RULE,
-            **p.to_attrs(),
+        nc.setncatts({
+            **run_attrs(
+                p.to_attrs(), head_rule=HEAD_RULE,
+                title=f"sperm swimmer run, Sp = {p.Sp:g}, mu_a = {p.mu_a:g}, base {p.base}",
+                history=_history_line("created"),
+                source="sperm (chemomechanical sperm swimmer, Li et al.)",
+                sperm_version=__version__, git_commit=_git_commit(), date_created=_now()),
             **self._extra_attrs,
-        }
-        nc.setncatts(attrs)
-        t = nc.createVariable("time", "f8", ("time",))
-        t.setncatts({"long_name": "time", "units": "tau0", "axis": "T"})
-        s = nc.createVariable("s", "f8", ("s",))
-        s.setncatts({"long_name": "arc length along the flagellum", "units": "L"})
-        s[:] = self._static["s"]
-        xyz = nc.createVariable("xyz", str, ("xyz",))
-        xyz.long_name = "vector component"
-        for i, label in enumerate(_AXES):
-            xyz[i] = label
+        })
+        values = {"s": self._static["s"], "xyz": np.array(AXES, dtype=object)}
+        for v in COORDINATES:  # time grows with the records
+            var = nc.createVariable(v.name, str if v.dtype == "str" else v.dtype, v.dims)
+            var.setncatts(v.attrs)
+            if v.name in values:
+                var[:] = values[v.name]
         for v in STATIC:
             var = nc.createVariable(v.name, v.dtype, v.dims)
-            var.setncatts({"long_name": v.long_name, "units": v.units})
+            var.setncatts(v.attrs)
             value = self._static[v.name]
             if value.size:
                 var[...] = value
@@ -468,7 +468,7 @@ class RunWriter:
                     chunks = (self._chunk, *(max(self._sizes[d], 1) for d in v.dims[1:]))
                     var = nc.createVariable(v.name, v.dtype, v.dims, zlib=True, shuffle=True,
                                             complevel=COMPLEVEL, chunksizes=chunks)
-                    var.setncatts({"long_name": v.long_name, "units": v.units})
+                    var.setncatts(v.attrs)
             stop = start + len(batch)
             nc["time"][start:stop] = np.array([t for t, _ in batch])
             for v in TIME_SERIES:
@@ -618,24 +618,33 @@ def _open_nc(path: Path):
 
 
 def _check_format(nc, path: Path) -> None:
-    if FORMAT_ATTR not in nc.ncattrs():
-        raise RunFileError(f"{path} is not a sperm run file: "
-                           f"global attribute {FORMAT_ATTR} missing")
-    version = int(nc.getncattr(FORMAT_ATTR))
-    if version != FORMAT_VERSION:
-        raise RunFileError(f"{path} has run file format {FORMAT_ATTR} = {version}; this sperm "
-                           f"reads format {FORMAT_VERSION}")
+    check_format(nc.__dict__, str(path))
 
 
 # -- reading ---------------------------------------------------------------------
 def open_run(path: str | os.PathLike):
-    """Open a run file as an xarray.Dataset, validated against flowviz.contract.
+    """Open a run file as an xarray.Dataset: flowviz.io.open_run, every variable and
+    attribute of the contract required, after the format-version check.
 
-    Raises FileNotFoundError, or RunFileError naming what is missing (not a
-    netCDF file, not a sperm run, another format version, missing variables or
-    attributes). The Dataset reads lazily from the file; close it when done.
+    Parameters
+    ----------
+    path : str or path-like
+        A run file written by :class:`RunWriter`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The run (docs/dataset.md), read lazily from the file; close it when done.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no such file.
+    RunFileError
+        Naming what is wrong: not a netCDF file, not a sperm run, another format
+        version, missing variables or attributes (no record flushed yet).
     """
-    import xarray as xr
+    from flowviz.io import open_run as open_flowviz_run
 
     path = Path(path)
     if not path.is_file():
@@ -643,15 +652,12 @@ def open_run(path: str | os.PathLike):
     with _open_nc(path) as nc:
         _check_format(nc, path)
         empty = "phi" not in nc.variables
-    ds = xr.open_dataset(path, engine="netcdf4")
     try:
-        check_run(ds, source=str(path))
+        return open_flowviz_run(path, need=REQUIRED, attrs=REQUIRED_ATTRS)
     except RunFileError as err:
-        ds.close()
         if empty:
             raise RunFileError(f"{err} (no record has been flushed to it yet)") from err
         raise
-    return ds
 
 
 def read_checkpoint(path: str | os.PathLike) -> tuple[Params, dict[str, Any]]:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from flowviz import checks
-from flowviz.contract import STATIC, TIME_SERIES
+from flowviz.contract import STATIC, TIME_SERIES, coordinates, run_attrs
 from sperm.io import RunState
 from sperm.params import Params
 from sperm.steppers import Stepper, StepSizeError, get_scheme
@@ -454,7 +454,7 @@ class Simulation:
 
 
 def _records_dataset(params: Params, static: dict[str, np.ndarray], records, extra_attrs):
-    """In-memory Dataset with the contract's variables, dims and attributes."""
+    """In-memory Dataset with the contract's coordinates, variables and attributes."""
     import xarray as xr
 
     from flowviz.quadrature import HEAD_RULE
@@ -464,19 +464,13 @@ def _records_dataset(params: Params, static: dict[str, np.ndarray], records, ext
     for var in TIME_SERIES:
         values = np.array([rec[var.name] for _, rec in records], dtype=np.float64)
         values = values.reshape((len(records), *values.shape[1:]))
-        data[var.name] = (var.dims, values, {"long_name": var.long_name, "units": var.units})
+        data[var.name] = (var.dims, values, var.attrs)
     for var in STATIC:
-        data[var.name] = (var.dims, static[var.name], {"long_name": var.long_name,
-                                                        "units": var.units})
-    coords = {
-        "time": ("time", times, {"long_name": "time", "units": "tau0"}),
-        "s": ("s", static["s"], {"long_name": "arc length", "units": "L"}),
-        "xyz": ("xyz", np.array(["x", "y", "z"])),
-    }
-    attrs = dict(params.to_attrs(), head_rule=HEAD_RULE, Conventions="CF-1.10",
-                 title="sperm swimmer run (in memory)", **extra_attrs)
+        data[var.name] = (var.dims, static[var.name], var.attrs)
+    attrs = dict(run_attrs(params.to_attrs(), head_rule=HEAD_RULE,
+                           title="sperm swimmer run (in memory)"), **extra_attrs)
     attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in attrs.items()}
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    return xr.Dataset(data, coords=coordinates(times, static["s"]), attrs=attrs)
 
 
 def simulate(params: Params, t_end: float, output: str | Path | None = None, **kw):

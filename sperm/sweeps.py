@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from flowviz import checks
+from flowviz.contract import CONVENTIONS
 from sperm.io import RunFileError, open_run, param_changes, read_checkpoint, run_progress
 from sperm.params import ParameterError, Params
 
@@ -298,7 +299,7 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
         "t_end": t_end,
         "sperm_version": __version__,
         "date_created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "Conventions": "CF-1.10",
+        "Conventions": CONVENTIONS,
     }
     for key, value in Params.from_dict({"Sp": 1.0, "mu_a": 1.0, **fixed}).to_dict().items():
         if key not in ("Sp", "mu_a"):

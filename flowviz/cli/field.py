@@ -16,6 +16,7 @@ import numpy as np
 
 from flowviz import __version__
 from flowviz.cli._args import add_selection_options, refuse_existing, run_command, time_window
+from flowviz.contract import CONVENTIONS
 
 QUANTITY_CHOICES = ("velocity", "vorticity")
 
@@ -61,7 +62,7 @@ def _create(path: str, grid, targets, quantities, precision: str, run: str):
     nc = netCDF4.Dataset(path, "w", format="NETCDF4")
     nc.setncatts({
         "title": "flow field of a swimmer run (flowviz field)",
-        "Conventions": "CF-1.10",
+        "Conventions": CONVENTIONS,
         "source_run": os.path.abspath(run),
         "history": f"{datetime.now(UTC).isoformat(timespec='seconds')}: flowviz field "
                    + " ".join(sys.argv[1:]),
