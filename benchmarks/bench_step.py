@@ -34,8 +34,8 @@ from flowviz.kernels import stokeslet_sum
 from flowviz.quadrature import HEAD_RULE, triangle_rule
 from sperm import Params
 from sperm.hydro import slender
+from sperm.hydro.coupling import _matvec
 from sperm.simulation import Simulation, SimulationError
-from sperm.swimmer import _matvec
 
 
 def _best(fn, repeat: int) -> float:
@@ -79,7 +79,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
         print(f"  {name:40s} {1e3 * _best(fn, reps):8.3f} ms")
 
     # floors from measured machine rates
-    a_inv = sw._A_inv
+    a_inv = sw.coupling.A_inv
     vec = np.ones(a_inv.shape[1])
     t_matvec = _best(lambda: _matvec(a_inv, vec), reps)
     big = np.random.default_rng(0).standard_normal((2000, 3))

@@ -26,34 +26,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from scipy.linalg import lapack, solve_banded
 
-from flowviz.kernels import stokeslet_sum
 from flowviz.quadrature import triangle_geometry
 from sperm import dynein, flagellum
 from sperm.hydro import slender
+from sperm.hydro.coupling import HeadCoupling, JunctionRule
 from sperm.params import Params
 
 __all__ = ["Solution", "Swimmer", "System", "bending_energy", "energy_weight", "rotation"]
-
-
-#: first panel of the flagellum-to-head rule: Gauss points per sub-panel, grading levels
-JUNCTION_GAUSS = 4
-JUNCTION_LEVELS = 8
-
-
-@njit(cache=True)
-def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """a @ x, serial (the time step must not start BLAS threads on a shared machine)."""
-    m, n = a.shape
-    out = np.zeros(m)
-    for i in range(m):
-        acc = 0.0
-        for j in range(n):
-            acc += a[i, j] * x[j]
-        out[i] = acc
-    return out
 
 
 def energy_weight(nf: int) -> np.ndarray:
@@ -193,7 +174,8 @@ class Swimmer:
         self._d1_dense = self._d1.to_dense()
         self._diffusion = dynein.diffusion_operator(nf)
         self.energy_weight = energy_weight(nf)
-        self._init_junction_rule()
+        #: the flagellum-to-head line rule of A_hf (sperm.hydro.coupling, docs §7.3)
+        self.junction_rule = JunctionRule(self.w)
         self.scale = params.Sp**4 / params.xi_perp  # S = Sp^4/xi_perp, docs/model.md Eq. (1.1)
         self.free = params.base == "free"
         self.nonlocal_ = params.hydrodynamics == "nonlocal"
@@ -210,13 +192,9 @@ class Swimmer:
 
     # -- the head ----------------------------------------------------------------
     def _init_head(self) -> None:
-        """Head mesh (always, for the run file) and, for a free swimmer, its BEM operators.
-
-        Precomputed in the body frame (docs/model.md section 7.3): the rows
-        q_k = w_k^T A_hh^-1 of the force (along t(0), n(0)) and torque (about
-        the junction, along e_z) functionals, and the 3 x 3 resistance of the
-        unit motions (v_t(0), v_n(0), dphi/dt(0)).
-        """
+        """Head mesh (always, for the run file) and, for a free swimmer, its coupling to the
+        flagellum (sperm.hydro.coupling.HeadCoupling: the BEM operators, docs/model.md
+        section 7.3)."""
         p = self.params
         a1 = p.head_semi_axes[0]
         self.junction = np.array([a1, 0.0, 0.0])
@@ -225,80 +203,29 @@ class Swimmer:
 
             head = HeadModel(p.head_semi_axes, p.Nh)
             self.head = head
+            self.coupling = HeadCoupling(head, self.junction_rule, self.scale, self.nonlocal_)
             self.head_vertices, self.head_triangles = head.vertices, head.triangles
             self.head_area, self.head_centroids = head.areas, head.centroids
-            self.junction = head.junction.copy()
-            self._arm = self.head_centroids - self.junction  # flat centroids - x(0), body frame
-            self.head_collocation = head.collocation  # where the no-slip A f = w holds
-            # inverse of the deflated single layer (docs §3.4, §7.3), C order for _matvec
-            self._A_inv = np.ascontiguousarray(head.A_inv)
-            nh = head.n_triangles
-            functionals = np.zeros((3, nh, 3))
-            functionals[0, :, 0] = self.head_area
-            functionals[1, :, 1] = self.head_area
-            functionals[2] = self.head_area[:, None] * np.cross([0.0, 0.0, 1.0], self._arm)
-            self._q = (functionals.reshape(3, -1) @ self._A_inv).reshape(3, nh, 3)
-            unit = np.zeros((3, nh, 3))  # rigid fields of v_t0, v_n0, dphi/dt(0), body frame
-            unit[0, :, 0] = 1.0
-            unit[1, :, 1] = 1.0
-            unit[2] = np.cross([0.0, 0.0, 1.0], self.head_collocation - self.junction)
-            self._resistance = self._q.reshape(3, -1) @ unit.reshape(3, -1).T
+            self.junction = self.coupling.junction
+            self._arm = self.coupling.arm
         else:
             from sperm.hydro.mesh import spheroid_mesh
 
             self.head = None
+            self.coupling = None
             self.head_vertices, self.head_triangles = spheroid_mesh(p.head_semi_axes, p.Nh)
             geometry = triangle_geometry(self.head_vertices, self.head_triangles)
             self.head_area, self.head_centroids = geometry["areas"], geometry["centroids"]
             self._arm = self.head_centroids - self.junction
-
-    def _init_junction_rule(self) -> None:
-        """The flagellum-to-head line rule of A_hf (docs/model.md section 7.3).
-
-        The trapezoid weights s_weight at the grid points, except on the first
-        panel [x_0, x_1], which starts ON the head (x_0 is its pole vertex): there
-        f_f is interpolated linearly along the chord and integrated by Gauss-Legendre
-        points on sub-panels graded geometrically towards s = 0 ([0, 2^-m], ...,
-        [1/4, 1/2], [1/2, 1] of the panel). Lumped at x_0 by the trapezoid, the
-        panel's point force ds/2 f_f(0) sits next to the collocation points around
-        the pole (distance ~ the element size) and the lagged flagellum-head loop
-        u^d(0) -> f_f(0) -> f_h -> u^d(0) gets a gain ~ ds / (element size): measured
-        1.15 at Nf = 41, Nh = 1280 (the scheme diverges for a gain > 1), 0.58 with
-        the graded panel rule.
-        """
-        nodes, weights = np.polynomial.legendre.leggauss(JUNCTION_GAUSS)
-        edges = np.concatenate([[0.0], 2.0 ** -np.arange(JUNCTION_LEVELS, -1, -1)])
-        lo, hi = edges[:-1, None], edges[1:, None]
-        self._panel_sigma = (0.5 * (lo + hi) + 0.5 * (hi - lo) * nodes).ravel()
-        self._panel_weight = (0.5 * (hi - lo) * weights).ravel() / (self.nf - 1)
-        self._w_hf = self.w.copy()  # node weights of A_hf without the first panel
-        self._w_hf[0] -= 0.5 / (self.nf - 1)
-        self._w_hf[1] -= 0.5 / (self.nf - 1)
 
     def head_sources(self, xb: np.ndarray, fb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Source points (Nf + Q, 3) and point forces of A_hf f_f, body frame (docs §7.3).
 
         xb, fb : the flagellum's nodes and f_f (Nf, 3) in the body frame; the grid
         points with the trapezoid weights but the first panel's, then the first
-        panel's Q graded Gauss points (:meth:`_init_junction_rule`).
+        panel's Q graded Gauss points (sperm.hydro.coupling.JunctionRule).
         """
-        sig = self._panel_sigma[:, None]
-        sub = self._panel_weight[:, None] * ((1.0 - sig) * fb[0] + sig * fb[1])
-        return self._head_source_points(xb), np.concatenate([self._w_hf[:, None] * fb, sub])
-
-    def _head_source_points(self, xb: np.ndarray) -> np.ndarray:
-        """The points of :meth:`head_sources`: the nodes, then the first panel's."""
-        return np.concatenate([xb, xb[0] + self._panel_sigma[:, None] * (xb[1] - xb[0])])
-
-    def _hf_transpose(self, values: np.ndarray) -> np.ndarray:
-        """Adjoint of the forces of :meth:`head_sources`: (Nf + Q, 3) at its points -> (Nf, 3)."""
-        nf = self.nf
-        sig = self._panel_sigma[:, None]
-        sub = self._panel_weight[:, None] * values[nf:]
-        out = self._w_hf[:, None] * values[:nf]
-        out[0] += ((1.0 - sig) * sub).sum(axis=0)
-        out[1] += (sig * sub).sum(axis=0)
-        return out
+        return self.junction_rule.sources(xb, fb)
 
     def error_norm(self, est: np.ndarray, y: np.ndarray) -> float:
         """Size of a step's local error estimate (stepper protocol): max |est| over the state.
@@ -333,7 +260,7 @@ class Swimmer:
 
     def _body_points(self, sol: Solution) -> np.ndarray:
         """Flagellum points in the head's body frame, R^T (x - x0) + x_junction."""
-        return (sol.x - sol.x0) @ sol.rotation + self.junction
+        return self.coupling.body_points(sol)
 
     # -- the banded part ---------------------------------------------------------
     def _init_banded(self) -> None:
@@ -529,52 +456,31 @@ class Swimmer:
         return self.solve_system(sys_, u_d, sys_.phi if phi_expl is None else phi_expl)
 
     def _border_rows(self, phi, phi_s, t, n, x, x0):
-        """Rows of the global force (along t(0), n(0)) and torque balances, docs §7.3.
+        """Rows C, D of the global force (along t(0), n(0)) and torque balances, docs §7.3.
 
-        sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0 with
-        g_0 = t(0) - P_0, g_1 = n(0) - P_1, g_2 = e_z x (x - x0) - P_2, where
-        P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
-        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1.
+        sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0, the head's
+        weights g and resistance S R from sperm.hydro.coupling.HeadCoupling; C writes
+        f_f,j = (D1 T - N phi_s) t + (D1 N + T phi_s) n in the banded unknowns.
         """
-        nf = self.nf
-        R = rotation(phi[0])
-        g = np.empty((3, nf, 3))
-        g[0] = t[0]
-        g[1] = n[0]
-        g[2] = np.cross([0.0, 0.0, 1.0], x - x0)
-        g *= self.w[None, :, None]
-        if self.nonlocal_:
-            points = self._head_source_points((x - x0) @ R + self.junction)
-            for k in range(3):
-                pk = stokeslet_sum(points, self.head_collocation, self._q[k], parallel=False)
-                g[k] -= self._hf_transpose(pk) @ R.T
+        g = self.coupling.border_weights(rotation(phi[0]), t, n, x, x0, self.w)
         gt = np.einsum("kij,ij->ki", g, t)
         gn = np.einsum("kij,ij->ki", g, n)
         C = np.zeros((3, self._n_band))
         C[:, 0::3] = gt @ self._d1_dense + gn * phi_s
         C[:, 1::3] = gn @ self._d1_dense - gt * phi_s
-        D = self.scale * self._resistance
-        return C, D
+        return C, self.coupling.resistance
 
     # -- head tractions and the disturbance velocity ------------------------------
     def head_traction(self, sol: Solution) -> np.ndarray:
         """Head tractions on the fluid in the BODY frame, (Nh, 3) (zeros if clamped).
 
-        f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f],
-        paper Eqs. (eq:discrBI), (eq:fheq); A_hf f_f = sum_j w_j G(x_h - x_j) f_f,j.
-        Rotate to the lab frame with ``f @ sol.rotation.T``.
+        f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f]
+        (sperm.hydro.coupling.HeadCoupling.traction). Rotate to the lab frame with
+        ``f @ sol.rotation.T``.
         """
         if not self.free:
             return np.zeros((self.head_area.shape[0], 3))
-        R = sol.rotation
-        rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * np.cross(
-            [0.0, 0.0, 1.0], self.head_collocation - self.junction
-        )
-        u = self.scale * rigid
-        if self.nonlocal_:
-            points, fb = self.head_sources(self._body_points(sol), sol.f_flagellum @ R)
-            u = u - stokeslet_sum(self.head_collocation, points, fb, parallel=False)
-        return _matvec(self._A_inv, np.ascontiguousarray(u).ravel()).reshape(-1, 3)
+        return self.coupling.traction(sol)
 
     def disturbance(self, sol: Solution, f_head_body: np.ndarray) -> np.ndarray:
         """u^d = K[f_f] + H[f_h] at the grid points, (Nf, 3), lab frame (Eq. (eq:veldist)).

@@ -1,0 +1,216 @@
+"""The coupling of the head to the flagellum: the junction rule, the head's force and
+torque functionals, the head tractions and the head rows of the border.
+
+docs/model.md section 7.3 (the paper's boundary integral of the head with the
+flagellum's flow, its discretisation and the head traction). The head is a rigid
+spheroid clamped to the flagellum at its +x pole, the junction x(0); in its body
+frame (centre at the origin, major axis along e_x) its single layer A_hh is built
+once (sperm.hydro.head.HeadModel). The flagellum acts on the head through the
+flagellum-to-head operator A_hf f_f = sum_j w_j G(x_h - x_j) f_f,j, whose line rule
+(:class:`JunctionRule`) grades the first panel towards the junction; the head acts
+on the flagellum's balances through the three border rows of the coupled system
+(:meth:`HeadCoupling.border_weights`, :attr:`HeadCoupling.resistance`), and its
+tractions follow from the solution (:meth:`HeadCoupling.traction`).
+:class:`sperm.swimmer.Swimmer` assembles and solves the system with them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flowviz.kernels import stokeslet_sum
+
+__all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule"]
+
+#: first panel of the flagellum-to-head rule: Gauss points per sub-panel, grading levels
+JUNCTION_GAUSS = 4
+JUNCTION_LEVELS = 8
+
+_E_Z = np.array([0.0, 0.0, 1.0])
+
+
+@njit(cache=True)
+def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """a @ x, serial (the time step must not start BLAS threads on a shared machine)."""
+    m, n = a.shape
+    out = np.zeros(m)
+    for i in range(m):
+        acc = 0.0
+        for j in range(n):
+            acc += a[i, j] * x[j]
+        out[i] = acc
+    return out
+
+
+class JunctionRule:
+    """The flagellum-to-head line rule of A_hf (docs/model.md section 7.3).
+
+    The trapezoid weights s_weight at the grid points, except on the first
+    panel [x_0, x_1], which starts ON the head (x_0 is its pole vertex): there
+    f_f is interpolated linearly along the chord and integrated by Gauss-Legendre
+    points on sub-panels graded geometrically towards s = 0 ([0, 2^-m], ...,
+    [1/4, 1/2], [1/2, 1] of the panel). Lumped at x_0 by the trapezoid, the
+    panel's point force ds/2 f_f(0) sits next to the collocation points around
+    the pole (distance ~ the element size) and the lagged flagellum-head loop
+    u^d(0) -> f_f(0) -> f_h -> u^d(0) gets a gain ~ ds / (element size): measured
+    1.15 at Nf = 41, Nh = 1280 (the scheme diverges for a gain > 1), 0.58 with
+    the graded panel rule.
+
+    Parameters
+    ----------
+    s_weight : (Nf,) float array
+        The trapezoid weights of the flagellum's grid (sperm.flagellum.s_weight).
+    """
+
+    def __init__(self, s_weight: np.ndarray) -> None:
+        nf = s_weight.shape[0]
+        self.nf = nf
+        nodes, weights = np.polynomial.legendre.leggauss(JUNCTION_GAUSS)
+        edges = np.concatenate([[0.0], 2.0 ** -np.arange(JUNCTION_LEVELS, -1, -1)])
+        lo, hi = edges[:-1, None], edges[1:, None]
+        #: (Q,) the first panel's graded Gauss points, as fractions of the panel
+        self.panel_sigma = (0.5 * (lo + hi) + 0.5 * (hi - lo) * nodes).ravel()
+        #: (Q,) their weights (in s)
+        self.panel_weight = (0.5 * (hi - lo) * weights).ravel() / (nf - 1)
+        #: (Nf,) node weights of A_hf without the first panel
+        self.node_weight = s_weight.copy()
+        self.node_weight[0] -= 0.5 / (nf - 1)
+        self.node_weight[1] -= 0.5 / (nf - 1)
+
+    def sources(self, xb: np.ndarray, fb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Source points and point forces of A_hf f_f, body frame (docs/model.md §7.3).
+
+        Parameters
+        ----------
+        xb, fb : (Nf, 3) float arrays
+            The flagellum's nodes and f_f in the body frame.
+
+        Returns
+        -------
+        points, forces : (Nf + Q, 3) float arrays
+            The grid points with the trapezoid weights but the first panel's, then
+            the first panel's Q graded Gauss points.
+        """
+        sig = self.panel_sigma[:, None]
+        sub = self.panel_weight[:, None] * ((1.0 - sig) * fb[0] + sig * fb[1])
+        return self.points(xb), np.concatenate([self.node_weight[:, None] * fb, sub])
+
+    def points(self, xb: np.ndarray) -> np.ndarray:
+        """The points of :meth:`sources`, (Nf + Q, 3): the nodes, then the first panel's."""
+        return np.concatenate([xb, xb[0] + self.panel_sigma[:, None] * (xb[1] - xb[0])])
+
+    def transpose(self, values: np.ndarray) -> np.ndarray:
+        """Adjoint of the forces of :meth:`sources`: (Nf + Q, 3) at its points -> (Nf, 3)."""
+        nf = self.nf
+        sig = self.panel_sigma[:, None]
+        sub = self.panel_weight[:, None] * values[nf:]
+        out = self.node_weight[:, None] * values[:nf]
+        out[0] += ((1.0 - sig) * sub).sum(axis=0)
+        out[1] += (sig * sub).sum(axis=0)
+        return out
+
+
+class HeadCoupling:
+    """The free head's coupling to the flagellum (docs/model.md section 7.3).
+
+    Precomputed in the body frame: the rows q_k = w_k^T A_hh^-1 of the force (along
+    t(0), n(0)) and torque (about the junction, along e_z) functionals, and the
+    3 x 3 resistance of the unit motions (v_t(0), v_n(0), dphi/dt(0)).
+
+    Parameters
+    ----------
+    head : sperm.hydro.head.HeadModel
+        The head's mesh and single layer, body frame.
+    rule : JunctionRule
+        The flagellum-to-head line rule.
+    scale : float
+        S = Sp^4 / xi_perp, the velocity scale of the head's boundary integral
+        (docs/model.md Eq. (1.1)).
+    nonlocal_ : bool
+        False drops the flagellum-head interaction (A_hf = 0; hydrodynamics "local").
+    """
+
+    def __init__(self, head, rule: JunctionRule, scale: float, nonlocal_: bool) -> None:
+        self.head = head
+        self.rule = rule
+        self.scale = scale
+        self.nonlocal_ = nonlocal_
+        self.junction = head.junction.copy()
+        self.collocation = head.collocation  # where the no-slip A f = w holds
+        #: flat centroids - x(0), body frame (the torque arms)
+        self.arm = head.centroids - self.junction
+        # inverse of the deflated single layer (docs §3.4, §7.3), C order for _matvec
+        self.A_inv = np.ascontiguousarray(head.A_inv)
+        nh = head.n_triangles
+        functionals = np.zeros((3, nh, 3))
+        functionals[0, :, 0] = head.areas
+        functionals[1, :, 1] = head.areas
+        functionals[2] = head.areas[:, None] * np.cross(_E_Z, self.arm)
+        self.q = (functionals.reshape(3, -1) @ self.A_inv).reshape(3, nh, 3)
+        unit = np.zeros((3, nh, 3))  # rigid fields of v_t0, v_n0, dphi/dt(0), body frame
+        unit[0, :, 0] = 1.0
+        unit[1, :, 1] = 1.0
+        unit[2] = np.cross(_E_Z, self.collocation - self.junction)
+        #: (3, 3) S times the functionals of the unit motions: the border block D
+        self.resistance = scale * (self.q.reshape(3, -1) @ unit.reshape(3, -1).T)
+
+    def body_points(self, sol) -> np.ndarray:
+        """Flagellum points of a solution in the head's body frame, R^T (x - x0) + x_junction,
+        (Nf, 3)."""
+        return (sol.x - sol.x0) @ sol.rotation + self.junction
+
+    def border_weights(self, R, t, n, x, x0, s_weight) -> np.ndarray:
+        """The weights g of the global force (along t(0), n(0)) and torque balances, docs §7.3.
+
+        sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0 with
+        g_0 = t(0) - P_0, g_1 = n(0) - P_1, g_2 = e_z x (x - x0) - P_2, where
+        P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
+        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1.
+
+        Parameters
+        ----------
+        R : (3, 3) float array
+            R(phi(0)), the head's orientation (body frame -> lab frame).
+        t, n, x : (Nf, 3) float arrays
+            Its tangents, normals and points, lab frame.
+        x0 : (3,) float array
+            The junction x(0).
+        s_weight : (Nf,) float array
+            The quadrature weights w_j in s.
+
+        Returns
+        -------
+        (3, Nf, 3) float array
+            w_j g_k(x_j), lab frame; S R is :attr:`resistance`.
+        """
+        g = np.empty((3, x.shape[0], 3))
+        g[0] = t[0]
+        g[1] = n[0]
+        g[2] = np.cross(_E_Z, x - x0)
+        g *= s_weight[None, :, None]
+        if self.nonlocal_:
+            points = self.rule.points((x - x0) @ R + self.junction)
+            for k in range(3):
+                pk = stokeslet_sum(points, self.collocation, self.q[k], parallel=False)
+                g[k] -= self.rule.transpose(pk) @ R.T
+        return g
+
+    def traction(self, sol) -> np.ndarray:
+        """Head tractions on the fluid in the BODY frame, (Nh, 3).
+
+        f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f],
+        paper Eqs. (eq:discrBI), (eq:fheq);
+        A_hf f_f = sum_j w_j G(x_h - x_j) f_f,j. Rotate to the lab frame with
+        ``f @ sol.rotation.T``.
+        """
+        R = sol.rotation
+        rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * np.cross(
+            _E_Z, self.collocation - self.junction
+        )
+        u = self.scale * rigid
+        if self.nonlocal_:
+            points, fb = self.rule.sources(self.body_points(sol), sol.f_flagellum @ R)
+            u = u - stokeslet_sum(self.collocation, points, fb, parallel=False)
+        return _matvec(self.A_inv, np.ascontiguousarray(u).ravel()).reshape(-1, 3)
+
