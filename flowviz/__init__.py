@@ -31,7 +31,7 @@ _LAZY = {
     "multipoles": "flowviz.moments",
     "plot_flow": "flowviz.plot",
     "render_movie": "flowviz.render",
-    "export_vtk": "flowviz.render",
+    "export_vtk": "flowviz.export",
 }
 
 __all__ = list(_LAZY)

@@ -26,7 +26,16 @@ from flowviz.grids import ComovingFrame, comoving_frame, grid_points
 from flowviz.io import open_run
 from flowviz.sources import InstantFlow, instant
 
-__all__ = ["QUANTITIES", "Targets", "iter_frames", "select_times", "velocity", "vorticity"]
+__all__ = [
+    "QUANTITIES",
+    "ROBUST_PERCENTILE",
+    "Targets",
+    "iter_frames",
+    "robust_limit",
+    "select_times",
+    "velocity",
+    "vorticity",
+]
 
 #: quantity -> (long_name, units)
 QUANTITIES = {
@@ -34,6 +43,8 @@ QUANTITIES = {
     "vorticity": ("vorticity, curl of the fluid velocity", "tau0-1"),
 }
 COMPONENTS = ["x", "y", "z"]
+#: percentile of |value| at which colour maps of singular fields saturate
+ROBUST_PERCENTILE = 99.0
 
 
 def select_times(ds: xr.Dataset, time=None, stride: int = 1) -> np.ndarray:
@@ -212,3 +223,21 @@ def vorticity(ds, where, time=None, *, frame=None, precision: str = "double",
     planar beat only the z component is non-zero.
     """
     return _field(ds, where, time, "vorticity", frame, precision, progress)
+
+
+def robust_limit(values, percentile: float = ROBUST_PERCENTILE) -> float:
+    """The ``percentile``-th percentile of |values| over the finite entries (> 0).
+
+    Colour limits of fields that are singular at the flagellum (vorticity,
+    speed close to the centreline) saturate there instead of washing out the
+    rest of the map; percentile=100 gives the maximum. A field that is zero or
+    NaN everywhere gets limit 1.
+    """
+    if not (0 < percentile <= 100):
+        raise ValueError(f"percentile must be in (0, 100], got {percentile!r}")
+    v = np.abs(np.asarray(values, dtype=float))
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return 1.0
+    limit = float(np.percentile(v, percentile))
+    return limit if limit > 0 else 1.0

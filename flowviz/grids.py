@@ -34,9 +34,13 @@ __all__ = [
     "beat_window",
     "comoving_frame",
     "grid_points",
+    "movie_grid",
     "plane_grid",
     "rotation_z",
     "run_extent",
+    "snapshot_extent",
+    "swept_extent",
+    "swimmer_geometry",
     "window_weights",
 ]
 
@@ -44,6 +48,12 @@ FRAMES = checks.FRAMES
 #: plane name -> (first axis, second axis, normal axis) as component indices
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
 _AXIS = "xyz"
+#: margin around the cell of the default snapshot extent, units of L
+SNAPSHOT_MARGIN = 0.4
+#: grid points along the longer side of the default movie grid
+MOVIE_RESOLUTION = 160
+#: extents sampled over the selected instants for the default movie grid
+_EXTENT_SAMPLES = 40
 
 
 def rotation_z(angle: float) -> np.ndarray:
@@ -302,3 +312,80 @@ def run_extent(
     lo2 = min(x[..., b].min(), xh[:, b].min() - radius) - margin
     hi2 = max(x[..., b].max(), xh[:, b].max() + radius) + margin
     return (float(lo1), float(hi1), float(lo2), float(hi2))
+
+
+# -- the swimmer's geometry and the boxes it sweeps ---------------------------------------
+
+
+def swimmer_geometry(ds: xr.Dataset, index: int, frame: ComovingFrame | None = None):
+    """The swimmer of saved instant ``index``: (centreline (Nf, 3), head vertices (Nv, 3),
+    head triangles (Nh, 3)).
+
+    Positions are lab positions (flowviz.sources.instant: head_center +
+    R(head_angle) head_vertices), or coordinates of the co-moving ``frame``
+    (flowviz.grids.ComovingFrame.to_frame) when one is given.
+    """
+    from flowviz.sources import instant  # sources stands on this module (rotation_z)
+
+    inst = instant(ds, index)
+    x, verts = inst.x, inst.head_vertices
+    if frame is not None:
+        x = frame.to_frame(x, inst.time)
+        verts = frame.to_frame(verts, inst.time) if verts.size else verts
+    return x, verts, inst.head_triangles
+
+
+def snapshot_extent(
+    ds: xr.Dataset,
+    index: int,
+    frame: ComovingFrame | None = None,
+    plane: str = "xy",
+    margin: float = SNAPSHOT_MARGIN,
+) -> tuple[float, float, float, float]:
+    """The in-plane box of the swimmer at instant ``index`` plus ``margin`` (units of L),
+    a default extent for flowviz.plane_grid."""
+    if not (math.isfinite(margin) and margin > 0):
+        raise ValueError(f"margin must be a positive number (units of L), got {margin!r}")
+    x, verts, _ = swimmer_geometry(ds, index, frame)
+    pts = np.vstack([x, verts]) if verts.size else x
+    a, b, _ = PLANES[plane]
+    return (
+        float(pts[:, a].min() - margin),
+        float(pts[:, a].max() + margin),
+        float(pts[:, b].min() - margin),
+        float(pts[:, b].max() + margin),
+    )
+
+
+def swept_extent(
+    ds: xr.Dataset,
+    indices,
+    frame: ComovingFrame | None = None,
+    plane: str = "xy",
+    margin: float = SNAPSHOT_MARGIN,
+) -> tuple[float, float, float, float]:
+    """The in-plane box holding the swimmer at every saved index of ``indices`` plus margin."""
+    boxes = np.array([snapshot_extent(ds, int(k), frame, plane, margin) for k in indices])
+    if boxes.size == 0:
+        raise ValueError("swept_extent needs at least one saved index")
+    return (float(boxes[:, 0].min()), float(boxes[:, 1].max()), float(boxes[:, 2].min()),
+            float(boxes[:, 3].max()))
+
+
+def movie_grid(ds: xr.Dataset, indices, frame: str = "lab", plane: str = "xy",
+               resolution: int = MOVIE_RESOLUTION, comoving=None,
+               offset: float = 0.0) -> xr.Dataset:
+    """A plane grid holding the swimmer at every instant of ``indices`` (swept_extent),
+    ``resolution`` points along its longer side, square cells, the normal coordinate at
+    ``offset``: the default grid of movies and of the ParaView export."""
+    resolution = checks.integer("resolution", resolution, 8)
+    if frame == "body" and comoving is None:
+        comoving = comoving_frame(ds)
+    picks = np.asarray(indices)
+    if picks.size > _EXTENT_SAMPLES:
+        picks = picks[np.linspace(0, picks.size - 1, _EXTENT_SAMPLES).round().astype(int)]
+    extent = swept_extent(ds, picks, comoving if frame == "body" else None, plane)
+    w, h = extent[1] - extent[0], extent[3] - extent[2]
+    n1 = resolution if w >= h else max(8, round(resolution * w / h))
+    n2 = resolution if h > w else max(8, round(resolution * h / w))
+    return plane_grid(extent, (n1, n2), plane=plane, offset=offset, frame=frame)

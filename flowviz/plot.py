@@ -35,9 +35,17 @@ import xarray as xr
 
 from flowviz import checks
 from flowviz.decay import FAR_FIELD
-from flowviz.grids import PLANES, ComovingFrame, comoving_frame, plane_grid
+from flowviz.fields import ROBUST_PERCENTILE, robust_limit
+from flowviz.grids import (
+    PLANES,
+    ComovingFrame,
+    comoving_frame,
+    plane_grid,
+    snapshot_extent,
+    swept_extent,
+    swimmer_geometry,
+)
 from flowviz.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
-from flowviz.sources import instant
 
 __all__ = [
     "KINDS",
@@ -58,32 +66,12 @@ __all__ = [
 
 #: the kinds of ``plot_flow`` (and of ``flowviz plot --kind``)
 KINDS = ("instantaneous", "vorticity", "mean", "decay", "multipoles")
-#: percentile of |value| at which colour maps of singular fields saturate
-ROBUST_PERCENTILE = 99.0
 _AXIS = "xyz"
-#: margin around the cell of the default snapshot extent, units of L
-SNAPSHOT_MARGIN = 0.4
 #: default grid points per axis of the flow maps
 MAP_RESOLUTION = 120
 
 
 # -- geometry ----------------------------------------------------------------------
-
-
-def swimmer_geometry(ds: xr.Dataset, index: int, frame: ComovingFrame | None = None):
-    """The swimmer of saved instant ``index``: (centreline (Nf, 3), head vertices (Nv, 3),
-    head triangles (Nh, 3)).
-
-    Positions are lab positions (flowviz.sources.instant: head_center +
-    R(head_angle) head_vertices), or coordinates of the co-moving ``frame``
-    (flowviz.grids.ComovingFrame.to_frame) when one is given.
-    """
-    inst = instant(ds, index)
-    x, verts = inst.x, inst.head_vertices
-    if frame is not None:
-        x = frame.to_frame(x, inst.time)
-        verts = frame.to_frame(verts, inst.time) if verts.size else verts
-    return x, verts, inst.head_triangles
 
 
 def head_outline(vertices: np.ndarray, plane: str = "xy") -> np.ndarray:
@@ -103,61 +91,6 @@ def head_outline(vertices: np.ndarray, plane: str = "xy") -> np.ndarray:
     hull = ConvexHull(p)
     ring = p[hull.vertices]
     return np.vstack([ring, ring[:1]])
-
-
-def snapshot_extent(
-    ds: xr.Dataset,
-    index: int,
-    frame: ComovingFrame | None = None,
-    plane: str = "xy",
-    margin: float = SNAPSHOT_MARGIN,
-) -> tuple[float, float, float, float]:
-    """The in-plane box of the swimmer at instant ``index`` plus ``margin`` (units of L),
-    a default extent for flowviz.plane_grid."""
-    if not (math.isfinite(margin) and margin > 0):
-        raise ValueError(f"margin must be a positive number (units of L), got {margin!r}")
-    x, verts, _ = swimmer_geometry(ds, index, frame)
-    pts = np.vstack([x, verts]) if verts.size else x
-    a, b, _ = PLANES[plane]
-    return (
-        float(pts[:, a].min() - margin),
-        float(pts[:, a].max() + margin),
-        float(pts[:, b].min() - margin),
-        float(pts[:, b].max() + margin),
-    )
-
-
-def swept_extent(
-    ds: xr.Dataset,
-    indices,
-    frame: ComovingFrame | None = None,
-    plane: str = "xy",
-    margin: float = SNAPSHOT_MARGIN,
-) -> tuple[float, float, float, float]:
-    """The in-plane box holding the swimmer at every saved index of ``indices`` plus margin."""
-    boxes = np.array([snapshot_extent(ds, int(k), frame, plane, margin) for k in indices])
-    if boxes.size == 0:
-        raise ValueError("swept_extent needs at least one saved index")
-    return (float(boxes[:, 0].min()), float(boxes[:, 1].max()), float(boxes[:, 2].min()),
-            float(boxes[:, 3].max()))
-
-
-def robust_limit(values, percentile: float = ROBUST_PERCENTILE) -> float:
-    """The ``percentile``-th percentile of |values| over the finite entries (> 0).
-
-    Colour limits of fields that are singular at the flagellum (vorticity,
-    speed close to the centreline) saturate there instead of washing out the
-    rest of the map; percentile=100 gives the maximum. A field that is zero or
-    NaN everywhere gets limit 1.
-    """
-    if not (0 < percentile <= 100):
-        raise ValueError(f"percentile must be in (0, 100], got {percentile!r}")
-    v = np.abs(np.asarray(values, dtype=float))
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return 1.0
-    limit = float(np.percentile(v, percentile))
-    return limit if limit > 0 else 1.0
 
 
 def draw_swimmer(ax, ds: xr.Dataset, index: int, frame: ComovingFrame | None = None,

@@ -1,4 +1,4 @@
-"""Off-screen movies and ParaView export of a run with pyvista/VTK (docs/model.md §13.2-13.3).
+"""Off-screen movies of a run with pyvista/VTK (docs/model.md §13.2).
 
 ``render_movie`` draws, frame by frame, a scalar field on a plane (the
 out-of-plane vorticity or the speed |u|, from flowviz.fields.iter_frames), the
@@ -10,23 +10,18 @@ plugin, libx264) or gif. Only one frame's field is held at a time.
 The fixed colour limits come from a cheap first pass (``color_limits``): the
 field at up to LIMIT_FRAMES saved instants spread over the movie, on the
 movie's grid thinned by LIMIT_STRIDE along each axis, and the
-ROBUST_PERCENTILE-th percentile of |value| over all of them (flowviz.plot.
+ROBUST_PERCENTILE-th percentile of |value| over all of them (flowviz.fields.
 robust_limit): -m..m for the vorticity, 0..m for the speed. The percentile,
 not the maximum, because both fields are singular at the flagellum.
 
-``export_vtk`` writes a ParaView time series: per saved instant a polyline of
-the flagellum (point data: f_flagellum, tension, normal_force, curvature, phi,
-s), a surface of the head (cell data: f_head, head_area) and, if asked, the
-flow on a plane grid (point data: velocity, vorticity, speed), each listed with
-its time in a .pvd collection (flagellum.pvd, head.pvd, field.pvd) that
-ParaView opens with its time slider.
+The ParaView export is flowviz.export (``export_vtk``, also importable from here),
+the default grid flowviz.grids.movie_grid (also importable from here).
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,10 +29,10 @@ import numpy as np
 import xarray as xr
 
 from flowviz import checks
-from flowviz.fields import Targets, iter_frames, select_times
-from flowviz.grids import PLANES, comoving_frame, plane_grid
+from flowviz.export import export_vtk, head_mesh, plane_mesh, polyline
+from flowviz.fields import ROBUST_PERCENTILE, Targets, iter_frames, robust_limit, select_times
+from flowviz.grids import MOVIE_RESOLUTION, PLANES, comoving_frame, movie_grid, swimmer_geometry
 from flowviz.io import open_run
-from flowviz.plot import ROBUST_PERCENTILE, robust_limit, swept_extent, swimmer_geometry
 
 __all__ = [
     "LIMIT_FRAMES",
@@ -60,15 +55,11 @@ MOVIE_QUANTITIES = {
 LIMIT_FRAMES = 12
 #: thinning of the grid along each axis in the first pass of color_limits
 LIMIT_STRIDE = 4
-#: grid points along the longer side of the default movie grid
-MOVIE_RESOLUTION = 160
 #: radius of the flagellum tube, units of L (drawing only)
 TUBE_RADIUS = 0.006
 _MOVIE_SUFFIXES = (".mp4", ".gif")
 #: fraction of the movie's width kept for the scalar bar
 _BAR_SPACE = 0.16
-#: extents sampled over the selected instants for the default movie grid
-_EXTENT_SAMPLES = 40
 
 
 def frame_scalar(values: dict[str, np.ndarray], quantity: str, plane: str) -> np.ndarray:
@@ -85,25 +76,6 @@ def _field_name(quantity: str) -> str:
     return "vorticity" if MOVIE_QUANTITIES[quantity][2] else "velocity"
 
 
-def movie_grid(ds: xr.Dataset, indices, frame: str = "lab", plane: str = "xy",
-               resolution: int = MOVIE_RESOLUTION, comoving=None,
-               offset: float = 0.0) -> xr.Dataset:
-    """A plane grid holding the swimmer at every instant of ``indices`` (flowviz.plot.
-    swept_extent), ``resolution`` points along its longer side, square cells, the
-    normal coordinate at ``offset``."""
-    resolution = checks.integer("resolution", resolution, 8)
-    if frame == "body" and comoving is None:
-        comoving = comoving_frame(ds)
-    picks = np.asarray(indices)
-    if picks.size > _EXTENT_SAMPLES:
-        picks = picks[np.linspace(0, picks.size - 1, _EXTENT_SAMPLES).round().astype(int)]
-    extent = swept_extent(ds, picks, comoving if frame == "body" else None, plane)
-    w, h = extent[1] - extent[0], extent[3] - extent[2]
-    n1 = resolution if w >= h else max(8, round(resolution * w / h))
-    n2 = resolution if h > w else max(8, round(resolution * h / w))
-    return plane_grid(extent, (n1, n2), plane=plane, offset=offset, frame=frame)
-
-
 def color_limits(ds: xr.Dataset, grid: xr.Dataset, indices, quantity: str = "vorticity", *,
                  comoving=None, n_frames: int = LIMIT_FRAMES, stride: int = LIMIT_STRIDE,
                  percentile: float = ROBUST_PERCENTILE) -> tuple[float, float]:
@@ -116,7 +88,7 @@ def color_limits(ds: xr.Dataset, grid: xr.Dataset, indices, quantity: str = "vor
     quantity : "vorticity" (limits -m..m) or "speed" (0..m)
     n_frames : instants sampled, evenly spread over ``indices``
     stride : every stride-th grid point along each axis is sampled
-    percentile : of |value| over the samples (flowviz.plot.robust_limit)
+    percentile : of |value| over the samples (flowviz.fields.robust_limit)
     """
     field = _field_name(quantity)
     stride = checks.integer("stride", stride, 1)
@@ -145,36 +117,8 @@ def _quiet_vtk():
         vtkLogger.SetStderrVerbosity(old)
 
 
-def _plane_mesh(grid: xr.Dataset):
-    """pyvista StructuredGrid of a plane_grid's points (the first axis varies fastest)."""
-    import pyvista as pv
-
-    from flowviz.grids import grid_points
-
-    points, dims = grid_points(grid)
-    mesh = pv.StructuredGrid()
-    mesh.points = points
-    mesh.dimensions = (grid.sizes[dims[1]], grid.sizes[dims[0]], 1)
-    return mesh
-
-
-def _head_mesh(vertices: np.ndarray, triangles: np.ndarray):
-    import pyvista as pv
-
-    faces = np.hstack([np.full((triangles.shape[0], 1), 3), triangles]).astype(np.int64)
-    return pv.PolyData(np.asarray(vertices, dtype=float), faces.ravel())
-
-
-def _polyline(x: np.ndarray):
-    """pyvista PolyData of one polyline through the points x (N, 3)."""
-    import pyvista as pv
-
-    n = x.shape[0]
-    return pv.PolyData(np.asarray(x, dtype=float), lines=np.concatenate([[n], np.arange(n)]))
-
-
 def _tube(x: np.ndarray, radius: float):
-    return _polyline(x).tube(radius=radius, n_sides=12)
+    return polyline(x).tube(radius=radius, n_sides=12)
 
 
 @dataclass(frozen=True)
@@ -283,8 +227,8 @@ def render_movie(ds, path, *, quantity: str = "vorticity", fps: float = 30, fram
                                     quality=7, macro_block_size=2)
     else:
         writer = imageio.get_writer(path, mode="I", duration=1000.0 / fps, loop=0)
-    plane_mesh = _plane_mesh(grid)
-    plane_mesh["value"] = np.zeros(plane_mesh.n_points)
+    canvas = plane_mesh(grid)
+    canvas["value"] = np.zeros(canvas.n_points)
     ranges = []
     count = 0
     with _quiet_vtk():
@@ -292,7 +236,7 @@ def render_movie(ds, path, *, quantity: str = "vorticity", fps: float = 30, fram
         try:
             plotter.set_background("white")
             actor = plotter.add_mesh(
-                plane_mesh, scalars="value", clim=clim, cmap=cmap, nan_color="lightgray",
+                canvas, scalars="value", clim=clim, cmap=cmap, nan_color="lightgray",
                 scalar_bar_args={"title": MOVIE_QUANTITIES[quantity][1], "color": "black",
                                  "vertical": True, "position_x": 0.86, "position_y": 0.1,
                                  "height": 0.75, "width": 0.06, "fmt": "%.3g"},
@@ -302,13 +246,13 @@ def render_movie(ds, path, *, quantity: str = "vorticity", fps: float = 30, fram
             _camera(plotter, grid, size)
             for k, (t, values) in zip(indices, frames, strict=True):
                 scalar = frame_scalar(values, quantity, plane)
-                plane_mesh["value"] = scalar
+                canvas["value"] = scalar
                 x, verts, tri = swimmer_geometry(ds, int(k), comoving)
                 if tube is None:
                     tube = _tube(x, TUBE_RADIUS)
                     plotter.add_mesh(tube, color="black", smooth_shading=True)
                     if tri.shape[0]:
-                        head = _head_mesh(verts, tri)
+                        head = head_mesh(verts, tri)
                         plotter.add_mesh(head, color="tan", smooth_shading=True)
                 else:
                     tube.copy_from(_tube(x, TUBE_RADIUS))
@@ -324,115 +268,3 @@ def render_movie(ds, path, *, quantity: str = "vorticity", fps: float = 30, fram
             plotter.close()
             writer.close()
     return Movie(path, count, size, clim, tuple(ranges))
-
-
-# -- ParaView export ----------------------------------------------------------------
-
-
-def _write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
-    """A ParaView collection file listing (time, relative file name) pairs."""
-    lines = ['<?xml version="1.0"?>',
-             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-             "  <Collection>"]
-    lines += [f'    <DataSet timestep="{t!r}" group="" part="0" file="{name}"/>'
-              for t, name in entries]
-    lines += ["  </Collection>", "</VTKFile>", ""]
-    path.write_text("\n".join(lines))
-
-
-def _curvature(phi: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """kappa = dphi/ds by second-order finite differences (one-sided at the ends)."""
-    return np.gradient(phi, s, edge_order=2)
-
-
-def export_vtk(ds, directory, *, field: bool = False, grid: xr.Dataset | None = None,
-               frame: str = "lab", resolution: int = MOVIE_RESOLUTION, time=None,
-               stride: int = 1, progress: bool = True, overwrite: bool = False) -> dict[str, Path]:
-    """Write a ParaView time series of a run into ``directory`` (module docstring).
-
-    Parameters
-    ----------
-    ds : run file path or contract Dataset
-    directory : created if needed; holds flagellum.pvd, head.pvd (if the run
-        has a head), field.pvd (if ``field``) and their per-instant files in
-        sub-directories of the same names
-    field : also export the flow (velocity, vorticity, speed) on a plane grid
-    grid : the plane_grid of the field (default ``movie_grid`` of the instants)
-    frame : "lab" (lab positions and components) or "body" (the co-moving
-        frame's coordinates and components, flowviz.grids.comoving_frame): the
-        frame of every exported object
-    time, stride : the saved instants exported (flowviz.fields.select_times)
-    overwrite : replace existing .pvd files
-
-    Returns
-    -------
-    {"flagellum": path, "head": path, "field": path} of the .pvd files written.
-    """
-    directory = Path(directory)
-    ds = open_run(ds, need=("x", "f_flagellum", "f_head", "head_center", "head_angle", "s_weight",
-                            "head_vertices", "head_triangles", "tension", "normal_force", "phi",
-                            "head_area"))
-    checks.frame(frame)
-    indices = select_times(ds, time, stride)
-    has_head = ds.sizes.get("element", 0) > 0
-    names = ["flagellum"] + (["head"] if has_head else []) + (["field"] if field else [])
-    outputs = {name: directory / f"{name}.pvd" for name in names}
-    existing = [str(p) for p in outputs.values() if p.exists()]
-    if existing and not overwrite:
-        raise FileExistsError(f"{', '.join(existing)} exist(s); pass overwrite=True (--overwrite)")
-    for name in names:
-        (directory / name).mkdir(parents=True, exist_ok=True)
-    comoving = comoving_frame(ds) if frame == "body" else None
-    if field:
-        if grid is None:
-            grid = movie_grid(ds, indices, frame, resolution=resolution, comoving=comoving)
-        elif grid.attrs.get("frame", "lab") != frame:
-            raise ValueError(f"the grid's frame {grid.attrs.get('frame')!r} is not frame={frame!r}")
-    entries = {name: [] for name in names}
-    s = np.asarray(ds["s"].values, dtype=float)
-    area = np.asarray(ds["head_area"].values, dtype=float)
-    if field:
-        targets = Targets(ds, grid, comoving)
-        flows = (v for _, v in iter_frames(ds, targets, indices, ("velocity", "vorticity")))
-        mesh = _plane_mesh(grid)
-    else:
-        flows = iter([None] * indices.size)
-    steps = zip(indices, flows, strict=True)
-    if progress:
-        from tqdm.auto import tqdm
-
-        steps = tqdm(steps, total=indices.size, desc="ParaView export", unit="instant")
-    rotate = (lambda v: v) if comoving is None else comoving.components
-    for n, (k, flow) in enumerate(steps):
-        rec = ds.isel(time=int(k))
-        t = float(rec["time"])
-        x, verts, tri = swimmer_geometry(ds, int(k), comoving)
-        line = _polyline(x)
-        phi = np.asarray(rec["phi"].values, dtype=float)
-        line.point_data["f_flagellum"] = rotate(np.asarray(rec["f_flagellum"].values, dtype=float))
-        line.point_data["tension"] = np.asarray(rec["tension"].values, dtype=float)
-        line.point_data["normal_force"] = np.asarray(rec["normal_force"].values, dtype=float)
-        line.point_data["curvature"] = _curvature(phi, s)
-        line.point_data["phi"] = phi
-        line.point_data["s"] = s
-        _save(line, directory, "flagellum", n, "vtp", t, entries)
-        if has_head:
-            head = _head_mesh(verts, tri)
-            head.cell_data["f_head"] = rotate(np.asarray(rec["f_head"].values, dtype=float))
-            head.cell_data["head_area"] = area
-            _save(head, directory, "head", n, "vtp", t, entries)
-        if flow is not None:
-            mesh.point_data["velocity"] = flow["velocity"]
-            mesh.point_data["vorticity"] = flow["vorticity"]
-            mesh.point_data["speed"] = np.linalg.norm(flow["velocity"], axis=1)
-            _save(mesh, directory, "field", n, "vts", t, entries)
-    for name in names:
-        _write_pvd(outputs[name], entries[name])
-    return outputs
-
-
-def _save(mesh, directory: Path, name: str, n: int, ext: str, t: float, entries) -> None:
-    rel = f"{name}/{name}_{n:06d}.{ext}"
-    mesh.field_data["time"] = np.array([t])
-    mesh.save(os.fspath(directory / rel))
-    entries[name].append((t, rel))

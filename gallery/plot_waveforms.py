@@ -21,8 +21,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from _common import setup
 
-from flowviz.grids import comoving_frame
-from flowviz.plot import draw_swimmer, swimmer_geometry
+from flowviz.grids import comoving_frame, swimmer_geometry
+from flowviz.plot import draw_swimmer
 from sperm.analysis import analyze_run
 
 run = setup(__doc__)

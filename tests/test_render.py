@@ -1,5 +1,6 @@
-"""Off-screen movies and ParaView export (flowviz.render): fixed colour limits from the
-exact Stokeslet field, movies read back frame by frame, VTK files read back with pyvista."""
+"""Off-screen movies and ParaView export (flowviz.render, flowviz.export): fixed colour
+limits from the exact Stokeslet field, movies read back frame by frame, VTK files read back
+with pyvista."""
 
 from __future__ import annotations
 
@@ -10,9 +11,10 @@ import pytest
 from runfiles import pulsating_run, run_dataset, stokeslet_exact
 
 from flowviz.cli import main as flowviz_main
+from flowviz.export import export_vtk
+from flowviz.fields import robust_limit
 from flowviz.grids import grid_points, plane_grid, rotation_z
-from flowviz.plot import robust_limit
-from flowviz.render import color_limits, export_vtk, render_movie
+from flowviz.render import color_limits, render_movie
 
 F0, F1 = np.array([1.0, 0.5, 0.0]), np.array([0.0, 1.0, 0.0])
 PERIOD = 1.0

@@ -3,7 +3,7 @@
 Per saved instant the flagellum (polyline with tractions, tension, normal
 force, curvature), the head (surface with tractions) and, with ``--field``,
 the flow on a plane grid (velocity, vorticity, speed), listed in .pvd files
-that ParaView opens with its time slider (flowviz.render.export_vtk,
+that ParaView opens with its time slider (flowviz.export.export_vtk,
 docs/model.md §13.3).
 """
 
@@ -29,9 +29,9 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from flowviz.export import export_vtk
     from flowviz.fields import select_times
     from flowviz.io import open_run
-    from flowviz.render import export_vtk
 
     ds = open_run(args.run)
     grid = selection(ds, args)[2] if args.field else None

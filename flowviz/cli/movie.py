@@ -26,8 +26,7 @@ def add_grid_options(p: argparse.ArgumentParser, what: str) -> None:
 def selection(ds, args):
     """(saved indices, ComovingFrame or None, plane grid) chosen by the grid options."""
     from flowviz.fields import select_times
-    from flowviz.grids import comoving_frame, plane_grid
-    from flowviz.render import movie_grid
+    from flowviz.grids import comoving_frame, movie_grid, plane_grid
 
     indices = select_times(ds, time_window(args), args.stride)
     comoving = comoving_frame(ds) if args.frame == "body" else None
