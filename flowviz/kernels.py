@@ -41,6 +41,7 @@ __all__ = [
     "check_points",
     "finish_block",
     "kernel_frame",
+    "serial_and_parallel",
     "stokeslet_gradient_sum",
     "stokeslet_gradient_sum_segments",
     "stokeslet_matrix",
@@ -383,6 +384,36 @@ def _target_gradient_f32(x0, x1, x2, s):
 # --------------------------------------------------------------------------------------
 
 
+def serial_and_parallel(loop):
+    """{False: serial, True: parallel} numba compilations of one loop over targets.
+
+    The one form of the package's "compile a serial and a parallel variant" idiom: the
+    serial variant runs inside the time step (no threads on a shared machine), the
+    parallel one over the targets of a flow field.
+
+    Parameters
+    ----------
+    loop : callable
+        ``loop(target_range)`` returns a Python function whose loop over targets is
+        ``for i in target_range(...)`` (or a dict of such functions); it is called
+        with ``range`` for the serial variant and with ``numba.prange`` for the
+        parallel one.
+
+    Returns
+    -------
+    dict
+        ``{False: serial, True: parallel}``, each the function (or dict of functions)
+        compiled with ``njit(cache=True, error_model="numpy", parallel=...)``.
+    """
+    variants = {}
+    for parallel in (False, True):
+        made = loop(prange if parallel else range)
+        jit = njit(cache=True, error_model="numpy", parallel=parallel)
+        variants[parallel] = ({key: jit(fn) for key, fn in made.items()}
+                              if isinstance(made, dict) else jit(made))
+    return variants
+
+
 @njit(cache=True)
 def _store_gradient(out, i, g):
     """grad[a, b] = W_ab + delta_ab T - S_ab, W antisymmetric and S symmetric (Eq. (2.3))."""
@@ -506,12 +537,12 @@ def _segment(b, packed, k):
 
 
 def _target_loops(target_range):
-    """The loops over targets, with ``target_range`` = range (serial) or prange (numba
-    threads). t (M, 3) and s (6, N) (see _prepare) are in the kernel's precision; in
-    single precision, a target flagged by the kernel (a nonzero |r|^2 below 1e-36) is
-    recomputed by the exact double kernel from t64, s64; out is float64. The segmented
-    loops give target i only the sources of its segment segment[i] of the packed
-    buffers b, b64 (see _pack_segments)."""
+    """The loops over targets (serial_and_parallel), with ``target_range`` = range
+    (serial) or prange (numba threads). t (M, 3) and s (6, N) (see _prepare) are in the
+    kernel's precision; in single precision, a target flagged by the kernel (a nonzero
+    |r|^2 below 1e-36) is recomputed by the exact double kernel from t64, s64; out is
+    float64. The segmented loops give target i only the sources of its segment segment[i]
+    of the packed buffers b, b64 (see _pack_segments)."""
 
     def sum_f64(t, s, out):
         for i in target_range(t.shape[0]):
@@ -571,24 +602,19 @@ def _target_loops(target_range):
                 g = _target_gradient_exact(t64[i, 0], t64[i, 1], t64[i, 2], s64)
             _store_gradient(out, i, g)
 
-    options = {
-        "cache": True,
-        "error_model": "numpy",
-        "parallel": target_range is prange,
-    }
     return {
-        ("sum", "double"): njit(**options)(sum_f64),
-        ("sum", "single"): njit(**options)(sum_f32),
-        ("gradient", "double"): njit(**options)(gradient_f64),
-        ("gradient", "single"): njit(**options)(gradient_f32),
-        ("segments sum", "double"): njit(**options)(segments_sum_f64),
-        ("segments sum", "single"): njit(**options)(segments_sum_f32),
-        ("segments gradient", "double"): njit(**options)(segments_gradient_f64),
-        ("segments gradient", "single"): njit(**options)(segments_gradient_f32),
+        ("sum", "double"): sum_f64,
+        ("sum", "single"): sum_f32,
+        ("gradient", "double"): gradient_f64,
+        ("gradient", "single"): gradient_f32,
+        ("segments sum", "double"): segments_sum_f64,
+        ("segments sum", "single"): segments_sum_f32,
+        ("segments gradient", "double"): segments_gradient_f64,
+        ("segments gradient", "single"): segments_gradient_f32,
     }
 
 
-_LOOPS = {False: _target_loops(range), True: _target_loops(prange)}
+_LOOPS = serial_and_parallel(_target_loops)
 """_LOOPS[parallel][(quantity, precision)]: the compiled loops over targets."""
 
 

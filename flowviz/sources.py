@@ -58,6 +58,7 @@ from flowviz.kernels import (
     check_points,
     finish_block,
     kernel_frame,
+    serial_and_parallel,
     stokeslet_gradient_sum,
     stokeslet_sum,
 )
@@ -440,8 +441,9 @@ def _line_sources(p, nodes, s, h, coeffs, centres, radii, cap, base, centre, sca
 
 
 def _line_loop(target_range):
-    """The loop of the refined line rule over targets near the centreline, compiled with
-    ``target_range`` = range (serial) or prange (numba threads): target x[i] sums over
+    """The loop of the refined line rule over targets near the centreline, compiled
+    (flowviz.kernels.serial_and_parallel) with ``target_range`` = range (serial) or
+    prange (numba threads): target x[i] sums over
     its _line_sources, its velocity into velocity[i] (flowviz.kernels.block_sum) or,
     with ``gradient``, its gradient into grad[i] (block_gradient); t holds the targets
     in the kernels' coordinates (x - centre) scale, the sums are in those coordinates
@@ -455,10 +457,10 @@ def _line_loop(target_range):
                                   scale, pad)
             block_into(gradient, velocity, grad, i, t[i], block, single)
 
-    return njit(cache=True, error_model="numpy", parallel=target_range is prange)(line)
+    return line
 
 
-_LINE = {False: _line_loop(range), True: _line_loop(prange)}
+_LINE = serial_and_parallel(_line_loop)
 """_LINE[parallel]: the compiled loop of the refined line rule."""
 
 
