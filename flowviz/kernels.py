@@ -97,7 +97,7 @@ def _points_and_extent(name, a, ncols=3):
 def stokeslet_tensor(r: np.ndarray) -> np.ndarray:
     """G(r) = I/|r| + r r^T/|r|^3 for r of shape (..., 3); returns (..., 3, 3).
 
-    Plain numpy reference (the kernel of H[f_h] and K[f_f] in the paper's Eq. (eq:SBT)
+    Plain numpy reference (the kernel of H[f_h] and K[f_f] in the paper's Eq. (5)
     and boundary-integral equation; docs/model.md Eq. (2.1)). No pair is skipped:
     r = 0 gives non-finite entries.
     """

@@ -2,15 +2,15 @@
 
 Dimensionless as in the paper ("Dimensionless governing equations"): the
 sliding displacement Delta = phi - phi(0) (scaled by the axoneme diameter a),
-the sliding force density f_m by rho f0 (Eq. (eq:active)), the bound fractions
-n_pm obey Eq. (eq:dynein):
+the sliding force density f_m by rho f0 (paper Eq. (15)), the bound fractions
+n_pm obey paper Eq. (16):
 
     dn_pm/dt = eta (1 - n_pm) - (1 - eta) n_pm exp[fbar (1 -/+ zeta dDelta/dt)] + D d2n_pm/ds2,
 
 with no-flux ends dn_pm/ds = 0 at s = 0, 1. The quiescent state is
 n_pm = ``Params.n0`` = eta / (eta + (1 - eta) e^fbar).
 
-The moment balance (Eq. (eq:mombal)) needs mu_a f_m, which is finite for
+The moment balance (paper Eq. (14)) needs mu_a f_m, which is finite for
 mu_a = 0 (a passive filament); :func:`active_force` returns it without dividing
 by mu_a. Every array argument is a grid function along its last axis (Nf
 points, sperm.flagellum); leading axes broadcast.
@@ -42,7 +42,7 @@ __all__ = [
 
 
 def sliding(phi: np.ndarray) -> np.ndarray:
-    """Sliding displacement Delta = phi - phi(0) (in units of a), paper before Eq. (eq:active)."""
+    """Sliding displacement Delta = phi - phi(0) (in units of a), paper before Eq. (15)."""
     phi = np.asarray(phi, dtype=np.float64)
     return phi - phi[..., :1]
 
@@ -59,7 +59,7 @@ def _sign(filament: int) -> float:
 
 
 def reaction(n: np.ndarray, filament: int, delta_dot: np.ndarray, params: Params) -> np.ndarray:
-    """Attachment minus detachment of Eq. (eq:dynein) for one filament.
+    """Attachment minus detachment of paper Eq. (16) for one filament.
 
     R_pm(n, dDelta/dt) = eta (1 - n) - (1 - eta) n exp[fbar (1 -/+ zeta dDelta/dt)],
     ``filament`` = +1 for n_plus (upper sign), -1 for n_minus.
@@ -114,7 +114,7 @@ def diffusion(n: np.ndarray, D: float) -> np.ndarray:
 def motor_kinetics(
     n_plus: np.ndarray, n_minus: np.ndarray, delta_dot: np.ndarray, params: Params
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(dn_plus/dt, dn_minus/dt) of Eq. (eq:dynein), diffusion with no-flux ends included."""
+    """(dn_plus/dt, dn_minus/dt) of paper Eq. (16), diffusion with no-flux ends included."""
     dn_plus = reaction(n_plus, 1, delta_dot, params)
     dn_minus = reaction(n_minus, -1, delta_dot, params)
     if params.D > 0.0:
@@ -130,10 +130,10 @@ def active_force(
     delta_dot: np.ndarray,
     params: Params,
 ) -> np.ndarray:
-    """mu_a f_m = mu_a nbar - mu_a zeta ntilde dDelta/dt - mu Delta (Eq. (eq:active) times mu_a).
+    """mu_a f_m = mu_a nbar - mu_a zeta ntilde dDelta/dt - mu Delta (paper Eq. (15) times mu_a).
 
     nbar = n_plus - n_minus, ntilde = n_plus + n_minus. This is the term of the
-    moment balance phi_ss + mu_a f_m + N = 0 (Eq. (eq:mombal)); defined for mu_a = 0.
+    moment balance phi_ss + mu_a f_m + N = 0 (paper Eq. (14)); defined for mu_a = 0.
     """
     mu_a = params.mu_a
     return mu_a * ((n_plus - n_minus) - params.zeta * (n_plus + n_minus) * delta_dot) - (
@@ -148,7 +148,7 @@ def sliding_force(
     delta_dot: np.ndarray,
     params: Params,
 ) -> np.ndarray:
-    """f_m = nbar - zeta ntilde dDelta/dt - (mu/mu_a) Delta (Eq. (eq:active)); needs mu_a > 0."""
+    """f_m = nbar - zeta ntilde dDelta/dt - (mu/mu_a) Delta (paper Eq. (15)); needs mu_a > 0."""
     if params.mu_a <= 0.0:
         raise ParameterError(
             f"mu_a = {params.mu_a!r}: the sliding force f_m is defined for mu_a in (0, inf); "
@@ -167,7 +167,7 @@ def active_moment(
     """int_s^1 mu_a f_m ds' (cumulative trapezoid, sperm.flagellum.tail_integral).
 
     The active part of the contact moment M = phi_s - int_s^1 mu_a f_m ds'
-    (paper, moment before Eq. (eq:mombal), dimensionless).
+    (paper, moment before Eq. (14), dimensionless).
     """
     return flagellum.tail_integral(active_force(n_plus, n_minus, delta, delta_dot, params))
 
@@ -191,6 +191,6 @@ def active_power(
     delta_dot: np.ndarray,
     params: Params,
 ) -> np.ndarray:
-    """P_a = mu_a int_0^1 f_m dDelta/dt ds with the weights s_weight (paper, Eq. (eq:budget))."""
+    """P_a = mu_a int_0^1 f_m dDelta/dt ds with the weights s_weight (paper, Eq. (35))."""
     power = active_force(n_plus, n_minus, delta, delta_dot, params) * delta_dot
     return flagellum.integrate(power)

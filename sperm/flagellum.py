@@ -318,7 +318,7 @@ def shape(phi: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
 
 
 def velocity(phi: np.ndarray, phi_dot: np.ndarray, v0: np.ndarray) -> np.ndarray:
-    """v(s) = v(0) + int_0^s phidot n ds' (paper, Eq. (eq:velcomp)), shape (..., Nf, 3).
+    """v(s) = v(0) + int_0^s phidot n ds' (paper, Eq. (2)), shape (..., Nf, 3).
 
     The same cumulative trapezoid as :func:`shape`, so that v is exactly the time
     derivative of the discrete x for the discrete phi(t).

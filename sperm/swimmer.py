@@ -1,14 +1,14 @@
 """The coupled linear system of the swimmer: flagellum forces, base motion and head.
 
-Paper, "Numerical methods", Eqs. (eq:ten)-(eq:normcomb), (eq:bc00)-(eq:bc02),
-(eq:BC1)-(eq:noslip), (eq:discrBI)-(eq:implicit2); docs/model.md section 7 writes
+Paper, "Numerical methods", Eqs. (22)-(23), (24)-(26),
+(18)-(21), (27)-(31); docs/model.md section 7 writes
 every row of the system solved here.
 
 For a given shape phi, motor fractions n_pm and disturbance velocity u^d
 (lagged, docs/model.md section 8), the unknowns are the contact forces T_i, N_i,
 the angular velocities phidot_i at every grid point, and the base velocity
 (v_t(0), v_n(0)). The angular velocities are kept as unknowns (rather than
-eliminated as in the paper's Eq. (eq:normcomb)) so that the moment balance
+eliminated as in the paper's Eq. (23)) so that the moment balance
 never divides by mu_a zeta ntilde (mu_a = 0 is the passive filament) and so
 that the time stepper can treat the stiff bending term implicitly: the moment
 balance is imposed on the new shape phi_expl + gamma phidot (docs/model.md
@@ -305,28 +305,28 @@ class Swimmer:
         W = np.zeros((3, 3, nf, 2 * h + 1))
         I = slice(1, nf - 1)
         ps, pss = phi_s[I], phi_ss[I]
-        # tangential balance, Eq. (eq:ten)
+        # tangential balance, paper Eq. (22)
         W[0, 0, I] = d2w[I]
         W[0, 0, I, h] -= (xp / xn) * ps**2
         W[0, 1, I] = -(1.0 + xp / xn) * ps[:, None] * d1w[I]
         W[0, 1, I, h] -= pss
-        # normal balance, Eq. (eq:norbal): Sp^4 phidot - [N_ss + ...] = xi_perp (...)
+        # normal balance, paper Eq. (13): Sp^4 phidot - [N_ss + ...] = xi_perp (...)
         W[1, 0, I] = -(1.0 + xn / xp) * ps[:, None] * d1w[I]
         W[1, 0, I, h] -= pss
         W[1, 1, I] = -d2w[I]
         W[1, 1, I, h] += (xn / xp) * ps**2
         W[1, 2, I, h] = p.Sp**4
-        # moment balance, Eq. (eq:mombal) with Eq. (eq:active), on phi_expl + gamma phidot
+        # moment balance, paper Eq. (14) with Eq. (15), on phi_expl + gamma phidot
         W[2, 1, I, h] = -1.0
         W[2, 2, I] = -gamma * d2w[I]
         W[2, 2, I, h] += c_active[I] + gamma * p.mu
-        # base, Eqs. (eq:bc02), (eq:bc01), and phidot_0 (banded copy of the border unknown)
+        # base, paper Eqs. (26), (25), and phidot_0 (banded copy of the border unknown)
         W[0, 0, 0] = -d1w[0] / xp
         W[0, 1, 0, h] = phi_s[0] / xp
         W[1, 1, 0] = -d1w[0] / xn
         W[1, 0, 0, h] = -phi_s[0] / xn
         W[2, 2, 0, h] = 1.0
-        # tip, Eq. (eq:bc00) and phi_s(1) = 0 kept: D1 phidot = 0 at s = 1
+        # tip, paper Eq. (24) and phi_s(1) = 0 kept: D1 phidot = 0 at s = 1
         W[0, 0, -1, h] = 1.0
         W[1, 1, -1, h] = 1.0
         W[2, 2, -1] = d1w[-1]
@@ -483,7 +483,7 @@ class Swimmer:
         return self.coupling.traction(sol)
 
     def disturbance(self, sol: Solution, f_head_body: np.ndarray) -> np.ndarray:
-        """u^d = K[f_f] + H[f_h] at the grid points, (Nf, 3), lab frame (Eq. (eq:veldist)).
+        """u^d = K[f_f] + H[f_h] at the grid points, (Nf, 3), lab frame (paper Eq. (17)).
 
         Zero for hydrodynamics = "local"; H = 0 for a clamped filament.
         """

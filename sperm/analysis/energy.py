@@ -2,8 +2,8 @@
 
 The run file holds the bending energy E, the active power P_a and the viscous
 dissipation P_d of every saved step (docs/dataset.md); the budget of the paper,
-Eq. (eq:budget), dE/dt + P_d = P_a, integrated over whole beats gives
-W_d = int P_d dt = int P_a dt, and the efficiency Eq. (eq:efficiency) compares
+paper Eq. (35), dE/dt + P_d = P_a, integrated over whole beats gives
+W_d = int P_d dt = int P_a dt, and the efficiency paper Eq. (38) compares
 W_d with the work W_ideal = C_f v_h^2 T of towing the head alone at the
 swimming speed. Definitions and units: docs/model.md §10.8-10.9.
 """
@@ -26,7 +26,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class EnergyBudget:
-    """Beat-integrated energy budget, Eq. (eq:budget) (docs/model.md §10.8).
+    """Beat-integrated energy budget, paper Eq. (35) (docs/model.md §10.8).
 
     active_work, dissipated_work : float
         W_a = int P_a dt and W_d = int P_d dt per beat (run units B / L).
@@ -65,7 +65,7 @@ def window_integral(t, y, t0: float, t1: float) -> float:
 
 def energy_budget(t, bending_energy, active_power, dissipation, beat_edges,
                   active_work=None, dissipated_work=None) -> EnergyBudget:
-    """W_a, W_d per beat and the residuals of Eq. (eq:budget) over the whole beats.
+    """W_a, W_d per beat and the residuals of paper Eq. (35) over the whole beats.
 
     Parameters
     ----------
@@ -136,7 +136,7 @@ def head_axial_drag(Sp: float, xi_perp: float, head_semi_axes) -> float:
 def swimming_efficiency(
     head_drag: float, speed: float, period: float, dissipated_work: float
 ) -> float:
-    """eta_swim = C_f v_h^2 T / W_d, Eq. (eq:efficiency), W_d the work dissipated per beat.
+    """eta_swim = C_f v_h^2 T / W_d, paper Eq. (38), W_d the work dissipated per beat.
 
     NaN if W_d <= 0 or any input is not finite (a run that does not swim).
     """

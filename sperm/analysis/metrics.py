@@ -73,7 +73,7 @@ class RunAnalysis:
 
     @property
     def efficiency(self) -> float:
-        """eta_swim = C_f v_h^2 T / W_d, Eq. (eq:efficiency) (NaN if it does not swim)."""
+        """eta_swim = C_f v_h^2 T / W_d, paper Eq. (38) (NaN if it does not swim)."""
         if self.head is None or self.energy is None:
             return math.nan
         return swimming_efficiency(

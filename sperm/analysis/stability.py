@@ -5,7 +5,7 @@ T = N = 0, with local drag (resistive force theory) and a prolate spheroidal
 head of semi-axes (a1, a2, a2), its major axis along the flagellum and attached
 at its pole (centre a distance a1 behind the junction, along -t; the sphere is
 a1 = a2; article Appendix, Eqs. (A7)-(A11)), perturbations phi = Phi(s) e^{sigma t},
-N, nbar = n+ - n- obey the linearised Eqs. (eq:norbal), (eq:mombal), (eq:active) and (eq:dynein)
+N, nbar = n+ - n- obey the linearised paper Eqs. (13), (14), (15) and (16)
 (the tension decouples at this order; docs/model.md §9.1):
 
     N_ss                                    = Sp^4 sigma phi,
@@ -24,8 +24,8 @@ M(1) = phi_s(1) = 0; at the base
 
 - ``"clamped"``: phi(0) = 0 and v_n(0) = N_s(0)/Sp^4 = 0;
 - ``"hinged"``:  N_s(0) = 0 and M(0) = int_0^1 N ds = 0;
-- ``"free"``:    the head's normal force and torque balances, Eqs. (eq:BC1),
-  (eq:BC2) with Stokes drag (article Eqs. (A7), (A8) with r = a1),
+- ``"free"``:    the head's normal force and torque balances, paper Eqs. (18),
+  (19) with Stokes drag (article Eqs. (A7), (A8) with r = a1),
   N(0) = zeta_t (N_s(0)/Sp^4 - a1 sigma phi(0)) and
   a1 N(0) + int_0^1 N ds = zeta_r sigma phi(0),
   zeta_t = 3 a1 Sp^4 D^n / (4 xi_perp), zeta_r = a1^3 Sp^4 D^Omega / xi_perp,
@@ -325,7 +325,7 @@ class LinearisedSwimmer:
         zero = np.zeros((n, n))
         delta = eye.copy()
         delta[:, 0] -= 1.0  # Delta = phi - phi(0)
-        # linearised kinetics of nbar at the quiescent state (Eq. (eq:dynein))
+        # linearised kinetics of nbar at the quiescent state (paper Eq. (16))
         rate_plus, gain_plus = dynein.reaction_derivatives(p.n0, 1, 0.0, p)
         _, gain_minus = dynein.reaction_derivatives(p.n0, -1, 0.0, p)
         rate = -float(rate_plus)  # k = eta + (1 - eta) e^fbar

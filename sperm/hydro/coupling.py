@@ -200,7 +200,7 @@ class HeadCoupling:
         """Head tractions on the fluid in the BODY frame, (Nh, 3).
 
         f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f],
-        paper Eqs. (eq:discrBI), (eq:fheq);
+        paper Eqs. (27), (29);
         A_hf f_f = sum_j w_j G(x_h - x_j) f_f,j. Rotate to the lab frame with
         ``f @ sol.rotation.T``.
         """

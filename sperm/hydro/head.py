@@ -1,8 +1,8 @@
 """The head: a rigid prolate spheroid by a single-layer boundary-element method.
 
 The velocity of the head surface is the single layer of its tractions plus the
-flagellum's contribution (paper Eq. (eq:noslip)); discretised with one traction
-vector f_j per flat triangle e_j (paper Eq. (eq:discrBI); docs/model.md section 3):
+flagellum's contribution (paper Eq. (21)); discretised with one traction
+vector f_j per flat triangle e_j (paper Eq. (27); docs/model.md section 3):
 
     sum_j A_ij f_j = w_i,     A_ij = int_{e_j} G(x_i - y) dS(y)   (3 x 3 blocks),
 

@@ -1,6 +1,6 @@
 """Slender-body operators of the flagellum: local L, non-local K (docs/model.md §6).
 
-Paper, Eq. (eq:SBT) and after: in the scaled units of docs/model.md §1,
+Paper, Eq. (5) and after: in the scaled units of docs/model.md §1,
 (Sp^4/xi_perp) v = L[f] + K[f] + H[f_h] with f the force per length exerted on
 the fluid,
 
@@ -72,7 +72,7 @@ def _project(phi: np.ndarray, f: np.ndarray, c_normal: float, c_tangent: float) 
 
 
 def local_operator(phi: np.ndarray, f: np.ndarray, params: Params) -> np.ndarray:
-    """L[f] = (1/xi_perp) n n.f + (1/xi_par) t t.f (paper, after Eq. (eq:SBT)).
+    """L[f] = (1/xi_perp) n n.f + (1/xi_par) t t.f (paper, after Eq. (5)).
 
     phi : (..., Nf) tangent angles; f : (..., Nf, 3) force per length on the fluid.
     The out-of-plane component of f (along e_z) is not resisted by this planar
@@ -146,7 +146,7 @@ def _self_and_end_terms(phi, f, self_sum, w, d1w, k):
 
 
 def nonlocal_operator(x: np.ndarray, phi: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """K[f] at the grid points, an (Nf, 3) array (paper, K after Eq. (eq:SBT); §6.2).
+    """K[f] at the grid points, an (Nf, 3) array (paper, K after Eq. (5); §6.2).
 
     x : (Nf, 3) centreline positions (sperm.flagellum.shape); phi : (Nf,) tangent
     angles (t and kappa = phi_s); f : (Nf, 3) force per length on the fluid. The
@@ -200,7 +200,7 @@ def nonlocal_matrix(x: np.ndarray, phi: np.ndarray, planar: bool = False) -> np.
 
 
 def balance_projections(phi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The velocity terms of the force balances Eqs. (eq:tanbal), (eq:norbal).
+    """The velocity terms of the force balances paper Eqs. (12), (13).
 
     u : (Nf, 3) (scaled) velocity field along the flagellum, e.g. u^d = K[f] + H[f_h].
     Returns (phi_s u_n - d u_t/ds, u_t phi_s + d u_n/ds) with u_t = u.t, u_n = u.n and
