@@ -6,7 +6,7 @@ head of Nh = 320 triangles whose tractions solve its boundary-element problem
 for a rigid motion, sperm.hydro.head.HeadModel), on a 400 x 400 grid of the
 plane of the beat around the cell. Measured:
 
-1. the raw kernel: flowviz.kernels.stokeslet_sum of all far-field sources
+1. the raw kernel: flowviz.base.kernels.stokeslet_sum of all far-field sources
    (Nf + q Nh point forces) at all grid points;
 2. the velocity field of one instant (flowviz.velocity: near-field refinement,
    inside-head mask and bookkeeping included), its pair rate M (Nf + q Nh) / time
@@ -32,8 +32,8 @@ import numpy as np
 import xarray as xr
 
 import flowviz
+from flowviz.base.kernels import stokeslet_sum
 from flowviz.grids import rotation_z, run_extent
-from flowviz.kernels import stokeslet_sum
 from flowviz.quadrature import HEAD_RULE, element_quadrature
 from flowviz.sources import InstantFlow, instant
 

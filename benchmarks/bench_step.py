@@ -6,7 +6,7 @@ For each configuration: the time of one SBDF2 step of the free nonlocal swimmer
 (docs/model.md sections 7, 8) and of its parts, and the floor that each part's
 operation count implies at the machine's measured rates (a dense float64
 matrix-vector product for A_hh^-1, and the serial Stokeslet kernel's pairs per
-second from flowviz.kernels):
+second from flowviz.base.kernels):
 
 - border rows: 3 Stokeslet sums (Nf targets x Nh sources) for the functionals q_k;
 - banded LU: assembly, dgbtrf and the Schur complement of the 3 border unknowns;
@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from flowviz.kernels import stokeslet_sum
+from flowviz.base.kernels import stokeslet_sum
 from flowviz.quadrature import HEAD_RULE, triangle_rule
 from sperm import Params
 from sperm.hydro import slender

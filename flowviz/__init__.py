@@ -12,17 +12,17 @@ pyvista or compile numba kernels.
 
 from __future__ import annotations
 
-from flowviz.lazy import lazy_exports
+from flowviz.base.lazy import lazy_exports
 
 __version__ = "0.1.0"
 
 #: public name -> module that defines it
 _LAZY = {
-    "stokeslet_sum": "flowviz.kernels",
-    "stokeslet_gradient_sum": "flowviz.kernels",
-    "stokeslet_matrix": "flowviz.kernels",
-    "stokeslet_tensor": "flowviz.kernels",
-    "detect_period": "flowviz.periodic",
+    "stokeslet_sum": "flowviz.base.kernels",
+    "stokeslet_gradient_sum": "flowviz.base.kernels",
+    "stokeslet_matrix": "flowviz.base.kernels",
+    "stokeslet_tensor": "flowviz.base.kernels",
+    "detect_period": "flowviz.base.periodic",
     "velocity": "flowviz.fields",
     "vorticity": "flowviz.fields",
     "plane_grid": "flowviz.grids",

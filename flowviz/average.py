@@ -2,7 +2,7 @@
 
 The average of a field q (velocity or vorticity) over the window [t_s, t_e]
 of ``flowviz.grids.beat_window`` (n whole periods T ending at the last saved
-time, T from flowviz.periodic, the package's one period detection),
+time, T from flowviz.base.periodic, the package's one period detection),
 
     <q>(x) = 1/(t_e - t_s) int_{t_s}^{t_e} q(x, t) dt,
 
@@ -52,19 +52,26 @@ def time_average(
 
     Parameters
     ----------
-    ds : run file path or contract Dataset
-    where : flowviz.plane_grid Dataset (its frame is used) or (M, 3) points
-    quantity : "velocity" or "vorticity"
-    frame : for points, "lab" (default) or "body"
-    period, n_periods, transient : passed to flowviz.grids.beat_window (default:
-        the detected period, every whole period after the automatic transient)
-    precision : "double" or "single"
-    progress : tqdm progress bar over the instants of the window
+    ds : str, path-like or xarray.Dataset
+        A run file or a contract Dataset.
+    where : xarray.Dataset or (M, 3) float array
+        A grid of flowviz.plane_grid (its frame is used) or M points.
+    quantity : {"velocity", "vorticity"}, optional
+    frame : {"lab", "body"}, optional
+        For points: "lab" (default) or "body".
+    period, n_periods, transient : optional
+        Passed to flowviz.grids.beat_window (default: the detected period, every
+        whole period after the automatic transient).
+    precision : {"double", "single"}, optional
+    progress : bool, optional
+        tqdm progress bar over the instants of the window.
 
     Returns
     -------
-    DataArray over (<grid dims> | point, component), with attributes t_start,
-    t_end, period, n_periods and frames (instants averaged).
+    xarray.DataArray
+        (n2, n1, 3) over (<grid dims>, component) or (M, 3) over (point, component),
+        with attributes t_start, t_end, period, n_periods and frames (instants
+        averaged).
     """
     if quantity not in QUANTITIES:
         raise ValueError(f"quantity must be one of {tuple(QUANTITIES)}, got {quantity!r}")

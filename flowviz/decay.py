@@ -39,8 +39,8 @@ import math
 import numpy as np
 import xarray as xr
 
-from flowviz import checks
 from flowviz.average import time_average
+from flowviz.base import checks
 from flowviz.fields import velocity
 from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
 from flowviz.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
@@ -58,8 +58,18 @@ FAR_FIELD = (50.0, 1000.0)
 def fit_power_law(r: np.ndarray, magnitude: np.ndarray) -> dict[str, float]:
     """Least-squares fit log|u| = log C + p log r: exponent p, its stderr, C, r range.
 
-    Returns a dict with exponent, stderr, prefactor, r_min, r_max, n_points and
-    rms_residual (root-mean-square residual of log|u|, a fit quality).
+    Parameters
+    ----------
+    r : (n,) float array
+        Distances, > 0, n >= 3.
+    magnitude : (n,) float array
+        |u| at them, > 0 and finite.
+
+    Returns
+    -------
+    dict
+        exponent, stderr, prefactor, r_min, r_max, n_points and rms_residual
+        (root-mean-square residual of log|u|, a fit quality).
     """
     r = np.asarray(r, dtype=float)
     m = np.asarray(magnitude, dtype=float)
@@ -107,10 +117,18 @@ def decay_profile(
 ) -> xr.DataArray:
     """|u| along the axial and transverse rays from the tip (module docstring).
 
-    Returns a DataArray over (direction, r) with the ray origin and directions
-    (lab frame for an instant, co-moving frame for the beat average) as attributes,
-    and, for a run with the attribute epsilon, the coordinate ``predicted_speed``
-    (direction, r): |u| of the tractions' point force dipole (``predicted_speed``).
+    Parameters
+    ----------
+    ds, r_min, r_max, n_r, time, period, n_periods, transient
+        As for :func:`decay_fit`.
+
+    Returns
+    -------
+    xarray.DataArray
+        (2, n_r) over (direction, r), with the ray origin and directions (lab frame
+        for an instant, co-moving frame for the beat average) as attributes, and,
+        for a run with the attribute epsilon, the coordinate ``predicted_speed``
+        (direction, r): |u| of the tractions' point force dipole.
     """
     r = _check_range(r_min, r_max, n_r)
     need = FLOW_VARIABLES + (PERIOD_VARIABLES if time is None and period is None else ())
@@ -215,20 +233,26 @@ def decay_fit(
 
     Parameters
     ----------
-    ds : run file path or contract Dataset
-    r_min, r_max : the far-field range of the fit, distances from the tip in L
-    n_r : points along each ray (geometric spacing), >= 3
-    time : None (the beat average, default) or a saved time (that instant)
-    period, n_periods, transient : the beat window (flowviz.grids.beat_window)
+    ds : str, path-like or xarray.Dataset
+        A run file or a contract Dataset.
+    r_min, r_max : float, optional
+        The far-field range of the fit, distances from the tip in units of L.
+    n_r : int, optional
+        Points along each ray (geometric spacing), >= 3.
+    time : float or None, optional
+        None (the beat average, default) or a saved time (that instant).
+    period, n_periods, transient : optional
+        The beat window (flowviz.grids.beat_window).
 
     Returns
     -------
-    {"axial": fit, "transverse": fit}, each fit a dict of fit_power_law
-    (exponent, stderr, prefactor, r_min, r_max, n_points, rms_residual) and
-    amplitude (median of r^2 |u| over the fitted points, L^3 / tau0),
-    predicted_amplitude (the same for the tractions' point force dipole, module
-    docstring; None for a run without the attribute epsilon) and
-    amplitude_ratio (amplitude / predicted_amplitude, or None).
+    dict
+        {"axial": fit, "transverse": fit}, each fit a dict of :func:`fit_power_law`
+        (exponent, stderr, prefactor, r_min, r_max, n_points, rms_residual) and
+        amplitude (median of r^2 |u| over the fitted points, L^3 / tau0),
+        predicted_amplitude (the same for the tractions' point force dipole, module
+        docstring; None for a run without the attribute epsilon) and
+        amplitude_ratio (amplitude / predicted_amplitude, or None).
     """
     profile = decay_profile(ds, r_min, r_max, n_r, time=time, period=period,
                             n_periods=n_periods, transient=transient)

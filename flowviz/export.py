@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from flowviz import checks
+from flowviz.base import checks
 from flowviz.fields import Targets, iter_frames, select_times
 from flowviz.grids import (
     MOVIE_RESOLUTION,

@@ -5,7 +5,7 @@ a run (path or Dataset following the contract, docs/dataset.md), a grid of
 flowviz.grids.plane_grid or an (M, 3) array of points, and saved times; they
 return the lab-frame fluid velocity u of docs/model.md §11.1 (paper section
 "Flow fields") and the vorticity omega = curl u from the analytic Stokeslet
-gradient (flowviz.kernels.stokeslet_gradient_sum), never finite differences.
+gradient (flowviz.base.kernels.stokeslet_gradient_sum), never finite differences.
 In the co-moving frame (grid attribute frame="body", docs/model.md §11.3) the
 targets move with the frame and vector components are along its axes; the
 velocity is still the fluid's (lab) velocity, not the velocity relative to
@@ -21,7 +21,7 @@ from dataclasses import asdict
 import numpy as np
 import xarray as xr
 
-from flowviz import checks
+from flowviz.base import checks
 from flowviz.grids import ComovingFrame, comoving_frame, grid_points
 from flowviz.io import open_run
 from flowviz.sources import InstantFlow, instant
@@ -196,21 +196,47 @@ def velocity(ds, where, time=None, *, frame=None, precision: str = "double",
              progress: bool = False) -> xr.DataArray:
     """Fluid velocity u (docs/model.md §11.1) of a run at ``where`` and saved ``time``.
 
+    u(x) = xi_perp / Sp^4 [int G(x - x_f) f_f ds + int G(x - x_h) f_h dS], the single
+    layers of the stored tractions (paper Eq. (39)), with the near-field corrections of
+    flowviz.sources.
+
     Parameters
     ----------
-    ds : run file path or contract Dataset
-    where : flowviz.plane_grid Dataset or (M, 3) array of points
-    time : None (all saved times), a time (the nearest saved one; the time
-        dimension is dropped), a sequence of times, or a slice of times
-    frame : for points, "lab" (default) or "body"; a ComovingFrame fixes the
-        co-moving frame
-    precision : "double" or "single" (the kernels' arithmetic)
-    progress : show a tqdm progress bar over instants
+    ds : str, path-like or xarray.Dataset
+        A run file, or a Dataset following the contract (docs/dataset.md).
+    where : xarray.Dataset or (M, 3) float array
+        A grid of :func:`flowviz.plane_grid` (its frame is used), or M points.
+    time : None, float, sequence of floats or slice, optional
+        None (all saved times, default), a time (the nearest saved one; the time
+        dimension is dropped), a sequence of times, or a slice of times.
+    frame : {"lab", "body"} or flowviz.grids.ComovingFrame, optional
+        For points: "lab" (default) or "body" (co-moving); a ComovingFrame fixes
+        the co-moving frame.
+    precision : {"double", "single"}, optional
+        The kernels' arithmetic.
+    progress : bool, optional
+        Show a tqdm progress bar over instants.
 
     Returns
     -------
-    DataArray over (time, <grid dims> | point, component), units L/tau0, NaN
-    inside the head.
+    xarray.DataArray
+        (T, n2, n1, 3) over (time, <grid dims>, component) for a grid, (T, M, 3) over
+        (time, point, component) for points, without time for one time; units
+        L/tau0, NaN inside the head.
+
+    Examples
+    --------
+    The flow of a short run, on a 9 x 9 grid around the cell at its last instant:
+
+    >>> import sperm, flowviz
+    >>> ds = sperm.simulate(sperm.Params(Sp=5, mu_a=8000, Nf=21, Nh=80, save_every=10),
+    ...                     t_end=0.05, progress=False)
+    >>> grid = flowviz.plane_grid((-0.5, 1.5, -0.5, 0.5), 9)
+    >>> u = flowviz.velocity(ds, grid, time=0.05)
+    >>> u.dims, u.shape
+    (('y', 'x', 'component'), (9, 9, 3))
+    >>> float(abs(u.sel(component="z")).max()) < 1e-12  # a planar beat: flow in its plane
+    True
     """
     return _field(ds, where, time, "velocity", frame, precision, progress)
 
@@ -219,8 +245,21 @@ def vorticity(ds, where, time=None, *, frame=None, precision: str = "double",
               progress: bool = False) -> xr.DataArray:
     """Vorticity omega = curl u of a run's flow, from the analytic Stokeslet gradient.
 
-    Same arguments and layout as ``velocity``; units 1/tau0. In the plane of a
-    planar beat only the z component is non-zero.
+    Parameters
+    ----------
+    ds : str, path-like or xarray.Dataset
+    where : xarray.Dataset or (M, 3) float array
+    time : None, float, sequence of floats or slice, optional
+    frame : {"lab", "body"} or flowviz.grids.ComovingFrame, optional
+    precision : {"double", "single"}, optional
+    progress : bool, optional
+        As for :func:`velocity`.
+
+    Returns
+    -------
+    xarray.DataArray
+        The layout of :func:`velocity`, units 1/tau0. In the plane of a planar beat
+        only the z component is non-zero.
     """
     return _field(ds, where, time, "vorticity", frame, precision, progress)
 
@@ -230,8 +269,19 @@ def robust_limit(values, percentile: float = ROBUST_PERCENTILE) -> float:
 
     Colour limits of fields that are singular at the flagellum (vorticity,
     speed close to the centreline) saturate there instead of washing out the
-    rest of the map; percentile=100 gives the maximum. A field that is zero or
-    NaN everywhere gets limit 1.
+    rest of the map.
+
+    Parameters
+    ----------
+    values : float array, any shape
+        The field's values (NaN and inf are left out).
+    percentile : float, optional
+        In (0, 100]; 100 gives the maximum.
+
+    Returns
+    -------
+    float
+        The limit, > 0; 1 for a field that is zero or NaN everywhere.
     """
     if not (0 < percentile <= 100):
         raise ValueError(f"percentile must be in (0, 100], got {percentile!r}")

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from flowviz import checks
+from flowviz.base import checks
 
 __all__ = [
     "FRAMES",
@@ -73,18 +73,31 @@ def plane_grid(
 
     Parameters
     ----------
-    extent : (min1, max1, min2, max2) of the two in-plane axes (units of L),
-        e.g. (xmin, xmax, ymin, ymax) for plane "xy"; min < max
-    resolution : points along each axis, an int (both) or (n1, n2), each >= 2
-    plane : "xy" (the plane of the beat, default), "xz" or "yz"
-    offset : value of the third coordinate (z for "xy")
-    frame : "lab" or "body" (co-moving, see the module docstring)
+    extent : (4,) float sequence
+        (min1, max1, min2, max2) of the two in-plane axes (units of L), e.g.
+        (xmin, xmax, ymin, ymax) for plane "xy"; min < max.
+    resolution : int or (2,) int sequence, optional
+        Points along each axis, one int for both or (n1, n2), each >= 2.
+    plane : {"xy", "xz", "yz"}, optional
+        "xy" (the plane of the beat, default), "xz" or "yz".
+    offset : float, optional
+        The value of the third coordinate (z for "xy").
+    frame : {"lab", "body"}, optional
+        "lab" or "body" (co-moving, see the module docstring).
 
     Returns
     -------
-    xarray.Dataset with 1-D coordinates named by the plane's axes (dims ordered
-    (second, first), e.g. ("y", "x")), the normal axis as a scalar coordinate,
-    and attributes ``frame`` and ``plane``.
+    xarray.Dataset
+        Coordinates only: the two in-plane axes, (n1,) and (n2,), named by the plane
+        (dims ordered (second, first), e.g. ("y", "x")), the normal axis as a scalar
+        coordinate, and the attributes ``frame`` and ``plane``.
+
+    Examples
+    --------
+    >>> import flowviz
+    >>> grid = flowviz.plane_grid((-1.0, 1.0, -0.5, 0.5), (5, 3))
+    >>> dict(grid.sizes), grid.attrs["plane"], float(grid.z)
+    ({'y': 3, 'x': 5}, 'xy', 0.0)
     """
     checks.choice("plane", plane, PLANES)
     checks.frame(frame)
@@ -169,7 +182,7 @@ def beat_window(
 ) -> BeatWindow:
     """The last ``n_periods`` whole beats of a run, after the transient.
 
-    Without ``period``, flowviz.periodic.periodicity (the package's one period
+    Without ``period``, flowviz.base.periodic.periodicity (the package's one period
     detection, docs/model.md §10.1) finds the period of the tangent angle
     phi(time, s) and the transient (automatic unless ``transient`` is given),
     and a run that does not oscillate raises ValueError. With ``period`` given,
@@ -186,7 +199,7 @@ def beat_window(
             f"transient must be in [0, {t[-1] - t[0]!r}) (the run's duration), got {transient!r}"
         )
     if period is None:
-        from flowviz.periodic import periodicity
+        from flowviz.base.periodic import periodicity
 
         beat = periodicity(t, np.asarray(ds["phi"].values, dtype=float), transient=transient)
         if not beat.oscillating:
@@ -292,8 +305,22 @@ def run_extent(
 ) -> tuple[float, float, float, float]:
     """The in-plane box holding the cell (flagellum and head) at every saved time, plus margin.
 
-    A default extent for ``plane_grid``; ``comoving`` is the frame for frame="body"
-    (default ``comoving_frame(ds)``).
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A contract Dataset (x, head_center, head_vertices over its saved times).
+    frame : {"lab", "body"}, optional
+        The frame of the box.
+    plane : {"xy", "xz", "yz"}, optional
+    margin : float, optional
+        Added on every side, units of L.
+    comoving : ComovingFrame or None, optional
+        The frame for frame="body" (default ``comoving_frame(ds)``).
+
+    Returns
+    -------
+    (min1, max1, min2, max2) : tuple of 4 floats
+        A default extent for :func:`plane_grid`.
     """
     checks.frame(frame)
     checks.choice("plane", plane, PLANES)
@@ -375,9 +402,29 @@ def swept_extent(
 def movie_grid(ds: xr.Dataset, indices, frame: str = "lab", plane: str = "xy",
                resolution: int = MOVIE_RESOLUTION, comoving=None,
                offset: float = 0.0) -> xr.Dataset:
-    """A plane grid holding the swimmer at every instant of ``indices`` (swept_extent),
-    ``resolution`` points along its longer side, square cells, the normal coordinate at
-    ``offset``: the default grid of movies and of the ParaView export."""
+    """A plane grid holding the swimmer at every instant of ``indices`` (swept_extent):
+    the default grid of movies and of the ParaView export.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A contract Dataset.
+    indices : (k,) int array
+        The saved instants (at most 40 of them, evenly spread, are sampled).
+    frame : {"lab", "body"}, optional
+    plane : {"xy", "xz", "yz"}, optional
+    resolution : int, optional
+        Points along the longer side, >= 8; square cells.
+    comoving : ComovingFrame or None, optional
+        The frame for frame="body" (default ``comoving_frame(ds)``).
+    offset : float, optional
+        The normal coordinate.
+
+    Returns
+    -------
+    xarray.Dataset
+        A grid of :func:`plane_grid`.
+    """
     resolution = checks.integer("resolution", resolution, 8)
     if frame == "body" and comoving is None:
         comoving = comoving_frame(ds)

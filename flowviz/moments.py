@@ -44,7 +44,7 @@ centreline, volume pi epsilon^2 int ds and centroid int x ds / int ds (weights
 (K_ijk changes by D_ij d_k + D_ik d_j under a shift d of the centre).
 
 Beat averages are over the whole beats of flowviz.grids.beat_window (the
-package's one period detection, flowviz.periodic) with the weights of
+package's one period detection, flowviz.base.periodic) with the weights of
 flowviz.grids.window_weights (exact for the tensors linear in time between
 saved instants), as the flow averages of flowviz.average. The body frame is the
 co-moving frame of the same window (flowviz.grids.comoving_frame): e_x along
@@ -123,7 +123,7 @@ def dipole_velocity(D, points, prefactor: float = 1.0) -> np.ndarray:
     """Far field of the force dipole D at ``points`` relative to its centre.
 
     The 1/r^2 term of the multipole expansion of u = prefactor sum_n G(x - y_n) F_n
-    (G the Stokeslet of flowviz.kernels, no 1/(8 pi)): u_i = -prefactor D_jk d_k G_ij(x),
+    (G the Stokeslet of flowviz.base.kernels, no 1/(8 pi)): u_i = -prefactor D_jk d_k G_ij(x),
 
         u = prefactor [ 3 x (x.D^S.x)/r^5 + 2 D^A.x / r^3 ],
 
@@ -240,7 +240,7 @@ def lab_moments(ds, index=None) -> dict[str, np.ndarray]:
 
     Raises
     ------
-    flowviz.contract.RunFileError
+    flowviz.base.contract.RunFileError
         if the run lacks the tractions, the geometry or the attribute epsilon (naming them).
     """
     ds = open_run(ds, attrs=MULTIPOLE_ATTRS)
@@ -274,31 +274,54 @@ def multipoles(
 ) -> xr.Dataset:
     """Force dipole and quadrupole of a run over time, their parts and beat means.
 
+    D_ij = int (x_j - x_c,j) f_i (flagellum and head), K_ijk with a second factor
+    (x_k - x_c,k), x_c the centre of volume (the published article's Eqs. 40-41;
+    module docstring).
+
     Parameters
     ----------
-    ds : run file path or contract Dataset (tractions, geometry, attributes Sp,
-        xi_perp, head_rule and epsilon)
-    period, n_periods, transient : the beat window (flowviz.grids.beat_window;
-        default: the detected period and every whole beat after the transient)
+    ds : str, path-like or xarray.Dataset
+        A run file or a contract Dataset (tractions, geometry, attributes Sp,
+        xi_perp, head_rule and epsilon).
+    period : float or None, optional
+        The beat period (units of tau0); None detects it (flowviz.grids.beat_window).
+    n_periods : int or None, optional
+        Whole beats of the window; None takes every whole beat after the transient.
+    transient : float or None, optional
+        Time left out at the start; None finds it.
 
     Returns
     -------
-    xarray.Dataset over time with, lab frame (module docstring, Eqs. 40-41):
-    ``x_c`` (time, i) the centre of volume, ``F`` (time, i) the net force,
-    ``D`` (time, i, j), ``K`` (time, i, j, k) and their parts ``D_S``, ``D_A``,
-    ``K_S``, ``K_A``; the same six in the body frame as ``<name>_body``; the
-    beat means ``<name>_mean`` (i, j[, k]) of all twelve; ``beat_weight``
-    (time), the normalised window weights of the means (zero outside the
-    window). Attributes: t_start, t_end, period, n_periods, frame_angle (the body
-    frame's e_x from the lab's, rad), pusher_fraction (fraction of the window
-    with D^S_11 > 0 in the body frame), prefactor (xi_perp / Sp^4).
+    xarray.Dataset
+        Over time (T), lab frame: ``x_c`` (T, 3) the centre of volume, ``F`` (T, 3)
+        the net force, ``D`` (T, 3, 3), ``K`` (T, 3, 3, 3) and their parts ``D_S``,
+        ``D_A``, ``K_S``, ``K_A``; the same six in the body frame as ``<name>_body``;
+        the beat means ``<name>_mean`` ((3, 3) or (3, 3, 3)) of all twelve;
+        ``beat_weight`` (T,), the normalised window weights of the means (zero
+        outside the window). Attributes: t_start, t_end, period, n_periods,
+        frame_angle (the body frame's e_x from the lab's, rad), pusher_fraction
+        (fraction of the window with D^S_11 > 0 in the body frame), prefactor
+        (xi_perp / Sp^4).
 
     Raises
     ------
-    flowviz.contract.RunFileError
-        if the run lacks the tractions or geometry (naming them).
+    flowviz.base.contract.RunFileError
+        If the run lacks the tractions or geometry (naming them).
     ValueError
-        if the run does not oscillate and no period is given.
+        If the run does not oscillate and no period is given.
+
+    Examples
+    --------
+    A short run with a given window (a run this short does not beat yet):
+
+    >>> import sperm, flowviz
+    >>> ds = sperm.simulate(sperm.Params(Sp=5, mu_a=8000, Nf=21, Nh=80, save_every=10),
+    ...                     t_end=0.05, progress=False)
+    >>> m = flowviz.multipoles(ds, period=0.02, n_periods=2, transient=0.0)
+    >>> m.D.dims, m.D_mean.shape
+    (('time', 'i', 'j'), (3, 3))
+    >>> float(abs(m.F).max()) < 1e-12  # force-free
+    True
     """
     need = FLOW_VARIABLES + (PERIOD_VARIABLES if period is None else ())
     ds = open_run(ds, need=need, attrs=MULTIPOLE_ATTRS)

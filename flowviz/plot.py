@@ -33,7 +33,7 @@ import math
 import numpy as np
 import xarray as xr
 
-from flowviz import checks
+from flowviz.base import checks
 from flowviz.decay import FAR_FIELD
 from flowviz.fields import ROBUST_PERCENTILE, robust_limit
 from flowviz.grids import (
@@ -442,8 +442,22 @@ def plot_multipoles(ds=None, *, multipoles: xr.Dataset | None = None, n_beats: f
 
 
 def plot_flow(ds, kind: str = "instantaneous", **options):
-    """The figure of ``kind`` (one of KINDS) for run ``ds``; options go to its function:
-    plot_instantaneous, plot_vorticity, plot_mean, plot_decay or plot_multipoles."""
+    """The figure of ``kind`` for run ``ds``.
+
+    Parameters
+    ----------
+    ds : str, path-like or xarray.Dataset
+        A run file or a contract Dataset.
+    kind : str, optional
+        One of KINDS: "instantaneous", "vorticity", "mean", "decay", "multipoles".
+    **options
+        The keywords of its function: plot_instantaneous, plot_vorticity,
+        plot_mean, plot_decay or plot_multipoles.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     functions = {
         "instantaneous": plot_instantaneous,
         "vorticity": plot_vorticity,

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from flowviz import checks
+from flowviz.base import checks
 from flowviz.export import export_vtk, head_mesh, plane_mesh, polyline
 from flowviz.fields import ROBUST_PERCENTILE, Targets, iter_frames, robust_limit, select_times
 from flowviz.grids import MOVIE_RESOLUTION, PLANES, comoving_frame, movie_grid, swimmer_geometry

@@ -13,7 +13,7 @@ numba kernels compile only when first used.
 
 from __future__ import annotations
 
-from flowviz.lazy import lazy_exports
+from flowviz.base.lazy import lazy_exports
 from sperm.params import HEAD_MESH_SIZES, ParameterError, Params
 
 __version__ = "0.1.0"

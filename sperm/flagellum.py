@@ -30,7 +30,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
-from flowviz import checks
+from flowviz.base import checks
 
 __all__ = [
     "HALF_WIDTH",

@@ -1,7 +1,7 @@
 """The run file: a netCDF-4 file written while the run goes, safe against kill -9.
 
 The layout is the contract of docs/dataset.md (names, dimensions, long_name and
-units from flowviz.contract); how it is written, and why, is docs/model.md §12.
+units from flowviz.base.contract); how it is written, and why, is docs/model.md §12.
 
 Crash safety (docs/model.md §12.2). HDF5, under netCDF-4, is not safe against
 a process killed while it writes: its metadata may be left half updated. So the
@@ -48,8 +48,8 @@ from typing import Any
 
 import numpy as np
 
-from flowviz import checks
-from flowviz.contract import (
+from flowviz.base import checks
+from flowviz.base.contract import (
     AXES,
     COORDINATES,
     FORMAT_ATTR,
@@ -177,7 +177,7 @@ def estimate_size(params: Params, t_end: float, n_elements: int | None = None,
                   n_vertices: int | None = None) -> int:
     """Upper bound (bytes, uncompressed) of the run file of a run to ``t_end``.
 
-    One record holds the TIME_SERIES variables of flowviz.contract (Nf grid
+    One record holds the TIME_SERIES variables of flowviz.base.contract (Nf grid
     points, ``n_elements`` head elements, default params.Nh).
     """
     if not (math.isfinite(t_end) and t_end >= 0):
@@ -250,7 +250,7 @@ class RunWriter:
         (:meth:`RunState.attrs`); not used on resume (the file has them).
 
     ``append(time, record, checkpoint)`` keeps one saved step in memory (record:
-    every TIME_SERIES variable of flowviz.contract at that step; checkpoint: the
+    every TIME_SERIES variable of flowviz.base.contract at that step; checkpoint: the
     arrays and scalars that continue the run exactly from it); ``flush()`` writes
     the kept records and the last checkpoint to disk atomically; ``close()``
     flushes and removes the shadow. Usable as a context manager.
@@ -543,8 +543,8 @@ def _check_record(record: Mapping[str, Any], sizes: dict[str, int]) -> dict[str,
     missing = sorted(names - set(record))
     extra = sorted(set(record) - names)
     if missing or extra:
-        raise ValueError(f"record does not match flowviz.contract.TIME_SERIES: missing {missing}, "
-                         f"not in the contract {extra}")
+        raise ValueError(f"record does not match flowviz.base.contract.TIME_SERIES: missing "
+                         f"{missing}, not in the contract {extra}")
     out = {}
     for v in TIME_SERIES:
         value = np.array(record[v.name], dtype=np.float64)
@@ -785,19 +785,26 @@ def state_at(path: str | os.PathLike, time: float | None = None) -> RunState:
 
     Parameters
     ----------
-    path : a run file (docs/dataset.md)
-    time : the time of one of its records (units of tau0), within 1e-6 record
-        intervals; None for the last record
+    path : str or path-like
+        A run file (docs/dataset.md).
+    time : float or None, optional
+        The time of one of its records (units of tau0), within 1e-6 record
+        intervals; None for the last record.
 
     Returns
     -------
-    RunState with the record's phi, n_plus, n_minus (Nf,), x0 (3,), its works,
-    the file's Params and, for the last record, the file's checkpoint.
+    RunState
+        The record's phi, n_plus, n_minus (Nf,), x0 (3,), its works (2,), the file's
+        Params and, for the last record, the file's checkpoint.
 
     Raises
     ------
-    FileNotFoundError, RunFileError (not a run file, or no record flushed yet),
-    ValueError naming the nearest records if no record lies at ``time``.
+    FileNotFoundError
+        If there is no such file.
+    RunFileError
+        Not a run file, or no record flushed yet.
+    ValueError
+        Naming the nearest records if no record lies at ``time``.
     """
     path = Path(path)
     if not path.is_file():

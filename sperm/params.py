@@ -18,7 +18,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from flowviz import checks
+from flowviz.base import checks
 
 #: Head mesh sizes offered: an icosahedron subdivided k = 1..4 times.
 HEAD_MESH_SIZES = (80, 320, 1280, 5120)
@@ -46,8 +46,15 @@ class ParameterError(ValueError):
 class Params:
     """Every model and numerical parameter of a swimmer run.
 
-    Model (the article's dimensionless governing equations; docs/model.md §1, §4-§7):
+    Frozen and validated (ParameterError names a bad field and its range); TOML in and
+    out (:meth:`to_toml`, :meth:`from_toml`) and written into every run file's
+    attributes. The fields are, in order: the model (the article's dimensionless
+    governing equations; docs/model.md §1, §4-§7) from Sp to head_semi_axes, the
+    numerics (docs/model.md, section 5) from Nf to perturbation, and a slow ramp of the
+    activity in time (:meth:`mu_a_at`; off by default) from mu_a_rate to mu_a_t0.
 
+    Parameters
+    ----------
     Sp : float
         Sperm number Sp = L (8 pi nu xi_perp / (B tau0))^(1/4), > 0. Required.
     mu_a : float
@@ -72,9 +79,6 @@ class Params:
         Semi-axes (a1 >= a2 = a3) of the prolate spheroidal head, in units of L,
         major axis along the flagellum. Default HEAD_SEMI_AXES_DEFAULT =
         (0.1, 0.05, 0.05): aspect ratio R_h = 2 (published table), length 0.2 L.
-
-    Numerics (docs/model.md, section 5):
-
     Nf : int
         Flagellum grid points, ds = 1/(Nf - 1), >= 11. Default 101.
     Nh : int
@@ -100,9 +104,6 @@ class Params:
         Seed of the initial random perturbation, >= 0. Default 0.
     perturbation : float
         Amplitude of the initial perturbation of phi and n_pm, >= 0. Default 1e-3.
-
-    A slow ramp of the activity in time (:meth:`mu_a_at`; off by default):
-
     mu_a_rate : float
         d mu_a / dt from mu_a_t0 on, per tau0, finite; 0 (default) for a constant mu_a.
     mu_a_end : float or None
@@ -110,6 +111,21 @@ class Params:
         the rate goes to; required with mu_a_rate != 0, None (default) without.
     mu_a_t0 : float
         Time at which the ramp starts (units of tau0), >= 0. Default 0.
+
+    Examples
+    --------
+    The paper's instantaneous-flow case on a coarse grid, and a field changed:
+
+    >>> import sperm
+    >>> p = sperm.Params(Sp=5, mu_a=8000, Nf=21, Nh=80)
+    >>> p.Nf, p.head_semi_axes
+    (21, (0.1, 0.05, 0.05))
+    >>> p.replace(mu_a=9000).mu_a
+    9000.0
+    >>> sperm.Params(Sp=-1, mu_a=8000)
+    Traceback (most recent call last):
+    ...
+    sperm.params.ParameterError: Sp = -1.0 is outside its valid range (0, inf)
     """
 
     Sp: float

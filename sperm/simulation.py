@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from flowviz import checks
-from flowviz.contract import STATIC, TIME_SERIES, coordinates, run_attrs
+from flowviz.base import checks
+from flowviz.base.contract import STATIC, TIME_SERIES, coordinates, run_attrs
 from sperm.io import RunState
 from sperm.params import Params
 from sperm.steppers import Stepper, StepSizeError, get_scheme
@@ -83,13 +83,20 @@ class Simulation:
     Parameters
     ----------
     params : sperm.Params
-    output : path of the run file (netCDF, docs/dataset.md), or None to keep
-        the records in memory only.
-    overwrite : replace an existing output file.
-    flush_every : records between flushes of the run file (>= 1).
-    progress : show a tqdm progress bar (only when stderr is a terminal).
-    resume : continue the existing run file ``output`` (with from_checkpoint).
-    initial : the start instead of the seeded initial state of :func:`initial_state`:
+        The model and numerics.
+    output : str, path-like or None, optional
+        The run file (netCDF, docs/dataset.md), or None (default) to keep the
+        records in memory only.
+    overwrite : bool, optional
+        Replace an existing output file.
+    flush_every : int, optional
+        Records between flushes of the run file, >= 1.
+    progress : bool, optional
+        Show a tqdm progress bar (only when stderr is a terminal).
+    resume : bool, optional
+        Continue the existing run file ``output`` (with from_checkpoint).
+    initial : dict or sperm.io.RunState, optional
+        The start instead of the seeded initial state of :func:`initial_state`:
         a dict with "phi" (Nf,), "n_plus", "n_minus" (Nf,) and "x0" (3,) (a start
         at t = 0; phi's tip value is projected so that phi_s(1) = 0), or a
         :class:`sperm.io.RunState` (``sperm.io.state_at(path, time)``), the state of
@@ -102,6 +109,8 @@ class Simulation:
         The new file records the start (``continued_from`` attributes,
         docs/dataset.md).
 
+    Notes
+    -----
     ``run(t_end)`` advances to t_end and returns the xarray Dataset of the saved
     records; ``record()`` and ``static()`` give the contract variables,
     ``checkpoint()`` everything that continues the run exactly.
@@ -296,7 +305,7 @@ class Simulation:
         }
 
     def record(self) -> dict[str, np.ndarray]:
-        """Every TIME_SERIES variable of flowviz.contract at the current state.
+        """Every TIME_SERIES variable of flowviz.base.contract at the current state.
 
         Swimmer.record's instantaneous variables (with the activity mu_a of the
         current time), and the active and dissipated work accumulated step by step
@@ -476,9 +485,46 @@ def _records_dataset(params: Params, static: dict[str, np.ndarray], records, ext
 def simulate(params: Params, t_end: float, output: str | Path | None = None, **kw):
     """Run ``params`` from its seeded initial state (or ``initial``) to ``t_end``.
 
-    Keyword arguments go to :class:`Simulation` (overwrite, flush_every, progress,
-    initial: e.g. ``sperm.state_at(path, time)`` to continue another run). Returns
-    the xarray Dataset of the saved records (docs/dataset.md).
+    Parameters
+    ----------
+    params : sperm.Params
+        The model and numerics.
+    t_end : float
+        The end time, units of tau0.
+    output : str, path-like or None, optional
+        The run file to write (docs/dataset.md), or None to keep the records in memory.
+    **kw
+        The keywords of :class:`Simulation`: overwrite, flush_every, progress,
+        initial (e.g. ``sperm.state_at(path, time)`` to continue another run).
+
+    Returns
+    -------
+    xarray.Dataset
+        The saved records (docs/dataset.md): T = 1 + t_end / (save_every dt) instants
+        from t = 0, e.g. ``phi`` (T, Nf), ``x`` (T, Nf, 3), ``f_head`` (T, Nh, 3);
+        read back from the run file when ``output`` is given.
+
+    Raises
+    ------
+    sperm.SimulationError
+        If the run blows up (the records so far are kept).
+
+    Examples
+    --------
+    A coarse run of 0.05 tau0 (records every save_every * dt = 0.01), in memory and
+    into a run file:
+
+    >>> import sperm, tempfile, pathlib
+    >>> p = sperm.Params(Sp=5, mu_a=8000, Nf=21, Nh=80, save_every=10)
+    >>> ds = sperm.simulate(p, t_end=0.05, progress=False)
+    >>> dict(ds.phi.sizes), dict(ds.f_head.sizes)
+    ({'time': 6, 's': 21}, {'time': 6, 'element': 80, 'xyz': 3})
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = pathlib.Path(tmp) / "run.nc"
+    ...     _ = sperm.simulate(p, t_end=0.05, output=path, progress=False).close()
+    ...     with sperm.open_run(path) as run:
+    ...         print(run.sizes["time"], float(abs(run.phi - ds.phi).max()))
+    6 0.0
     """
     return Simulation(params, output=output, **kw).run(t_end)
 

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from flowviz import checks
-from flowviz.contract import CONVENTIONS
+from flowviz.base import checks
+from flowviz.base.contract import CONVENTIONS
 from sperm.io import RunFileError, open_run, param_changes, read_checkpoint, run_progress
 from sperm.params import ParameterError, Params
 
@@ -251,21 +251,34 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
 
     Parameters
     ----------
-    Sp, mu_a : values of the sperm number and the activity (lists or single values)
-    t_end : end time of each run (units of tau0)
-    out : directory of the run files (``run_file_name``) and of ``summary.nc``
-    params : the other fields of sperm.Params, the same for every run
-    workers : worker processes of the LocalCluster started when no ``scheduler``
-        is given (one thread each)
-    scheduler : address of a running dask scheduler, e.g. ``tcp://host:8786``
-    retries : extra attempts of a task that raises (a dead worker is replaced
-        and its task resubmitted by dask itself; the run resumes from its file)
-    flush_every : records between flushes of each run file (Simulation's default)
+    Sp, mu_a : float or iterable of floats
+        The values of the sperm number and of the activity.
+    t_end : float
+        The end time of each run (units of tau0).
+    out : str or path-like
+        The directory of the run files (``run_file_name``) and of ``summary.nc``.
+    params : mapping, optional
+        The other fields of sperm.Params, the same for every run.
+    workers : int, optional
+        Worker processes of the LocalCluster started when no ``scheduler`` is given
+        (one thread each).
+    scheduler : str or None, optional
+        The address of a running dask scheduler, e.g. ``tcp://host:8786``.
+    retries : int, optional
+        Extra attempts of a task that raises (a dead worker is replaced and its task
+        resubmitted by dask itself; the run resumes from its file).
+    flush_every : int or None, optional
+        Records between flushes of each run file (Simulation's default).
+    progress : bool, optional
+        A progress bar over the runs.
 
-    The summary (also written to ``out/summary.nc``) has one value per
-    (Sp, mu_a) of every metric of sperm.analyze plus ``status`` ("ok" or
-    "failed"), ``error`` (the message of a failed run), ``action`` and
-    ``t_reached``; e.g. ``ds.frequency.plot()``.
+    Returns
+    -------
+    xarray.Dataset
+        The summary (also written to ``out/summary.nc``): over (Sp, mu_a), of sizes
+        (len(Sp), len(mu_a)), every metric of sperm.analyze plus ``status`` ("ok" or
+        "failed"), ``error`` (the message of a failed run), ``action`` and
+        ``t_reached``; e.g. ``ds.frequency.plot()``.
     """
 
     from sperm import __version__

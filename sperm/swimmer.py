@@ -553,7 +553,7 @@ class Swimmer:
 
     # -- diagnostics -----------------------------------------------------------------
     def record(self, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:
-        """Every per-step contract variable (flowviz.contract.TIME_SERIES) at state y.
+        """Every per-step contract variable (flowviz.base.contract.TIME_SERIES) at state y.
 
         The instantaneous solve (gamma = 0) at y with the disturbance u_d; forces,
         velocities and the energy budget (docs/model.md section 8b) all belong to it.

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import xarray as xr
 
-from flowviz.contract import CONVENTIONS, VARIABLES
+from flowviz.base.contract import CONVENTIONS, VARIABLES
 from flowviz.grids import rotation_z
 from flowviz.quadrature import HEAD_RULE, triangle_geometry
 

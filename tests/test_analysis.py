@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 from scipy.integrate import quad
 
-from flowviz.contract import RunFileError
+from flowviz.base.contract import RunFileError
 from sperm.analysis import analyze, analyze_run
 from sperm.analysis.beat import TRACKED_POINTS, head_path, mode_from_concavity, travelling_wave
 from sperm.analysis.energy import energy_budget, head_axial_drag, swimming_efficiency

@@ -18,7 +18,7 @@ from runfiles import (
 from scipy.integrate import quad
 
 import flowviz
-from flowviz.contract import RunFileError
+from flowviz.base.contract import RunFileError
 from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
 from flowviz.sources import InstantFlow, instant
 

@@ -21,7 +21,7 @@ import pytest
 import xarray as xr
 
 import sperm
-from flowviz.contract import STATIC, TIME_SERIES, RunFileError, check_run
+from flowviz.base.contract import STATIC, TIME_SERIES, RunFileError, check_run
 from sperm import io
 
 NF, NE, NV = 21, 80, 42
@@ -331,7 +331,7 @@ CHILD = textwrap.dedent("""
     import numpy as np
     import sperm
     from sperm import io
-    from flowviz.contract import TIME_SERIES
+    from flowviz.base.contract import TIME_SERIES
 
     def record(i):
         sizes = {"s": %(nf)d, "element": %(ne)d, "xyz": 3}

@@ -1,4 +1,4 @@
-"""Tests of the Stokeslet kernels (flowviz.kernels; docs/model.md §2).
+"""Tests of the Stokeslet kernels (flowviz.base.kernels; docs/model.md §2).
 
 References: a plain numpy evaluation written here from stokeslet_tensor and from the
 gradient formula Eq. (2.3); fmm3dpy's Stokes FMM (a trusted peer); a fourth-order
@@ -16,7 +16,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from flowviz.kernels import (
+from flowviz.base.kernels import (
     check_points,
     stokeslet_gradient_sum,
     stokeslet_gradient_sum_segments,
@@ -317,7 +317,7 @@ def test_reference_comparison_without_jit():
         import numpy as np
         import numba
         assert numba.config.DISABLE_JIT
-        from flowviz.kernels import (stokeslet_gradient_sum, stokeslet_matrix,
+        from flowviz.base.kernels import (stokeslet_gradient_sum, stokeslet_matrix,
                                      stokeslet_sum)
         from tests.test_kernels import (TOLERANCE, random_problem, reference_gradient,
                                         reference_sum, relative_error)

@@ -15,10 +15,10 @@ from runfiles import run_dataset, straight_filament, tip_forces_run, trapezoid_w
 
 import flowviz
 from flowviz.average import time_average
+from flowviz.base.contract import RunFileError
+from flowviz.base.kernels import stokeslet_sum
 from flowviz.cli import main as flowviz_main
-from flowviz.contract import RunFileError
 from flowviz.grids import comoving_frame, rotation_z
-from flowviz.kernels import stokeslet_sum
 from flowviz.moments import (
     dipole_velocity,
     lab_moments,

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from flowviz.kernels import stokeslet_sum, stokeslet_tensor
+from flowviz.base.kernels import stokeslet_sum, stokeslet_tensor
 from flowviz.quadrature import (
     HEAD_RULE,
     RULE_DEGREES,

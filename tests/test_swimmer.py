@@ -222,7 +222,7 @@ def test_no_slip_on_the_head(free_run):
     sol = sw.solve(phi, n_plus, n_minus, x0, lag)
     f_h = sw.head_traction(sol)  # body frame
     xb = (sol.x - x0) @ sol.rotation + sw.junction
-    from flowviz.kernels import stokeslet_matrix
+    from flowviz.base.kernels import stokeslet_matrix
 
     points, forces = sw.head_sources(xb, sol.f_flagellum @ sol.rotation)  # docs §7.3
     a_hf = stokeslet_matrix(head.collocation, points) @ forces.ravel()

@@ -3,7 +3,7 @@
 Each check ties a full nonlinear run of sperm.simulate to an independent part of the
 package: the linear stability of the straight swimmer (sperm.analysis.stability,
 paper section III A), the beat metrics of sperm.analyze, the flow fields of flowviz
-read from the run file, and the run file contract (flowviz.contract). The runs are
+read from the run file, and the run file contract (flowviz.base.contract). The runs are
 coarse (Nf = 41, Nh = 80 or 320); the shared beating runs are session fixtures of
 tests/conftest.py, written once per session into a temporary directory.
 """
@@ -16,7 +16,7 @@ import xarray as xr
 
 import flowviz
 import sperm
-from flowviz.contract import check_run
+from flowviz.base.contract import check_run
 from flowviz.grids import rotation_z
 from sperm import Params
 from sperm.analysis.stability import dominant_eigenvalue, hopf_threshold

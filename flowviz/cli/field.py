@@ -15,8 +15,8 @@ from datetime import UTC, datetime
 import numpy as np
 
 from flowviz import __version__
+from flowviz.base.contract import CONVENTIONS
 from flowviz.cli._args import add_selection_options, refuse_existing, run_command, time_window
-from flowviz.contract import CONVENTIONS
 
 QUANTITY_CHOICES = ("velocity", "vorticity")
 

@@ -1,6 +1,6 @@
 """The analyses of one run: ``analyze(ds) -> dict`` of the paper's beat metrics.
 
-Combines the period detection (flowviz.periodic) on the curvature, the head
+Combines the period detection (flowviz.base.periodic) on the curvature, the head
 path metrics (sperm.analysis.beat), the PCA of the curvature
 (sperm.analysis.pca) and the energy budget and efficiency
 (sperm.analysis.energy), all over the whole beats after the transient
@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowviz import checks
-from flowviz.contract import RunFileError, check_run
-from flowviz.periodic import Periodicity, periodicity
+from flowviz.base import checks
+from flowviz.base.contract import RunFileError, check_run
+from flowviz.base.periodic import Periodicity, periodicity
 from sperm.analysis.beat import TRACKED_POINTS, HeadPath, Wave, head_path, travelling_wave
 from sperm.analysis.energy import (
     EnergyBudget,
@@ -177,21 +177,28 @@ def analyze_run(
 
     Parameters
     ----------
-    source : xarray.Dataset following the run file contract, or the path of a run file
+    source : str, path-like or xarray.Dataset
+        A run file, or a Dataset following the run file contract.
     tau0 : float
         Motor correlation time in seconds, > 0, for the frequency in Hz (default 0.04).
     transient : float or None
         Time (units of tau0) discarded at the start; None finds the transient
-        automatically (flowviz.periodic; docs/model.md §10.1).
+        automatically (flowviz.base.periodic; docs/model.md §10.1).
     track : str
         The point of the head whose path gives the speed, amplitude and
         concavity: one of TRACKED_POINTS, default "junction" (the article's head
         trajectory). The mode is always read from the junction's path.
 
+    Returns
+    -------
+    RunAnalysis
+        The beat, head, wave, PCA and energy analyses; ``.summary()`` is
+        :func:`analyze`'s dict.
+
     Raises
     ------
-    flowviz.contract.RunFileError (a ValueError)
-        naming a missing variable or attribute; ValueError for a bad tau0 or transient.
+    flowviz.base.contract.RunFileError (a ValueError)
+        Naming a missing variable or attribute; ValueError for a bad tau0 or transient.
     """
     checks.positive("tau0", tau0)
     checks.choice("track", track, TRACKED_POINTS)
@@ -259,16 +266,34 @@ def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = Non
             track: str = TRACKED_POINTS[0]) -> dict:
     """The paper's metrics of a run as a flat dict (docs/model.md §10).
 
-    Keys: oscillating (bool), reason (str), period, frequency (1/tau0 units),
-    frequency_hz, tau0 (s), n_beats, t_start, t_end (the whole beats analysed),
-    amplitude, amplitude_max, speed, wave_direction (str), wave_number, mode
-    (1.0, 2.0 or NaN, from the junction's path), concavity, concavity_stderr,
-    head_rotation (range of the head angle over a beat, rad), track (the
-    point whose path gives amplitude, speed and concavity), pca_variance
-    (fraction captured by the first two PCA modes), pca_variance_1,
-    pca_variance_2, efficiency, energy_residual, energy_closure, active_work,
-    dissipated_work (per beat), head_drag (C_f).
-    Never raises on a run that does not oscillate (oscillating = False, NaN
-    metrics); see :func:`analyze_run` for the parameters and errors.
+    Parameters
+    ----------
+    source : str, path-like or xarray.Dataset
+        A run file, or a Dataset following the run file contract.
+    tau0 : float, optional
+        Motor correlation time in seconds, > 0, for the frequency in Hz.
+    transient : float or None, optional
+        Time (units of tau0) discarded at the start; None finds it.
+    track : str, optional
+        One of TRACKED_POINTS (:func:`analyze_run`).
+
+    Returns
+    -------
+    dict
+        oscillating (bool), reason (str), period, frequency (1/tau0 units),
+        frequency_hz, tau0 (s), n_beats, t_start, t_end (the whole beats analysed),
+        amplitude, amplitude_max, speed, wave_direction (str), wave_number, mode
+        (1.0, 2.0 or NaN, from the junction's path), concavity, concavity_stderr,
+        head_rotation (range of the head angle over a beat, rad), track (the
+        point whose path gives amplitude, speed and concavity), pca_variance
+        (fraction captured by the first two PCA modes), pca_variance_1,
+        pca_variance_2, efficiency, energy_residual, energy_closure, active_work,
+        dissipated_work (per beat), head_drag (C_f). A run that does not oscillate
+        gives oscillating = False and NaN metrics, no error.
+
+    Raises
+    ------
+    flowviz.base.contract.RunFileError (a ValueError)
+        As :func:`analyze_run`.
     """
     return analyze_run(source, tau0=tau0, transient=transient, track=track).summary()

@@ -55,7 +55,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from flowviz import checks
+from flowviz.base import checks
 from sperm import dynein
 from sperm.hydro.exact import prolate_spheroid_resistance
 from sperm.params import ParameterError, Params
@@ -702,11 +702,35 @@ def stability(
     n_cheb: int = N_CHEB,
     **model: float,
 ) -> np.ndarray:
-    """Dominant eigenvalue sigma(Sp, mu_a) on the broadcast grid of ``Sp`` and ``mu_a``.
+    """Dominant eigenvalue sigma(Sp, mu_a) of the straight swimmer on a grid of Sp, mu_a.
 
-    ``model`` sets other fields of sperm.Params (mu, zeta, eta, fbar, D,
-    epsilon, head_semi_axes is a keyword of its own). Returns a complex array of
-    the broadcast shape (Im >= 0 for a complex pair).
+    The linear stability of docs/model.md §9: the eigenvalue of largest real part of
+    the linearised problem (Chebyshev collocation), Re sigma > 0 above the Hopf
+    threshold.
+
+    Parameters
+    ----------
+    Sp, mu_a : float or float array
+        Sperm numbers and activities, broadcast against each other.
+    head_radius : float or None, optional
+        The head as a sphere of this radius (units of L), free base only.
+    head_semi_axes : (2,) or (3,) float sequence or None, optional
+        The head as a prolate spheroid (a1, a2[, a2]) attached at its pole; by default
+        ``Params.head_semi_axes`` (unless ``head_radius`` is given).
+    head_friction : {"exact", "article"}, optional
+        Form of the rotational friction factor (:func:`head_friction_factors`).
+    base : {"free", "clamped", "hinged"}, optional
+        The base condition.
+    n_cheb : int, optional
+        Chebyshev collocation points.
+    **model : float
+        Other fields of sperm.Params (mu, zeta, eta, fbar, D, epsilon).
+
+    Returns
+    -------
+    complex array
+        sigma, of the broadcast shape of ``Sp`` and ``mu_a`` (Im >= 0 for a complex
+        pair), units 1/tau0.
     """
     sp_b, mu_b = np.broadcast_arrays(np.asarray(Sp, dtype=float), np.asarray(mu_a, dtype=float))
     out = np.empty(sp_b.shape, dtype=complex)
@@ -723,5 +747,5 @@ def stability(
     return out
 
 
-for _f in (spectrum, dominant_eigenvalue, thresholds, hopf_threshold, stability):
+for _f in (spectrum, dominant_eigenvalue, thresholds, hopf_threshold):
     _f.__doc__ += _HEAD_DOC

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flowviz.kernels import stokeslet_sum
+from flowviz.base.kernels import stokeslet_sum
 
 __all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule"]
 

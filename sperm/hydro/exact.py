@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flowviz import checks
+from flowviz.base import checks
 
 __all__ = ["SpheroidResistance", "prolate_spheroid_resistance"]
 

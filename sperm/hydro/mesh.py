@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from flowviz import checks
+from flowviz.base import checks
 from sperm.params import HEAD_MESH_SIZES
 
 __all__ = [

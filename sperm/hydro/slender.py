@@ -7,7 +7,7 @@ the fluid,
     L[f](s) = (1/xi_perp) n n.f + (1/xi_par) t t.f,
     K[f](s) = int_0^1 [ G(R) f(s') - (I + t t)(s) f(s) / |s - s'| ] ds',   R = x(s) - x(s'),
 
-where G(R) = (I + Rhat Rhat)/|R| is the Stokeslet of flowviz.kernels (the one
+where G(R) = (I + Rhat Rhat)/|R| is the Stokeslet of flowviz.base.kernels (the one
 implementation of the kernel, used here through stokeslet_sum / stokeslet_matrix).
 
 Discretisation of K (docs/model.md §6.2). With sigma = s' - s the integrand is
@@ -35,7 +35,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from flowviz.kernels import stokeslet_matrix, stokeslet_sum
+from flowviz.base.kernels import stokeslet_matrix, stokeslet_sum
 from sperm import flagellum
 from sperm.params import Params
 
@@ -150,7 +150,7 @@ def nonlocal_operator(x: np.ndarray, phi: np.ndarray, f: np.ndarray) -> np.ndarr
 
     x : (Nf, 3) centreline positions (sperm.flagellum.shape); phi : (Nf,) tangent
     angles (t and kappa = phi_s); f : (Nf, 3) force per length on the fluid. The
-    Stokeslet part is flowviz.kernels.stokeslet_sum (serial kernel), which skips
+    Stokeslet part is flowviz.base.kernels.stokeslet_sum (serial kernel), which skips
     the coincident pair j = i.
     """
     phi = _check_phi(phi)

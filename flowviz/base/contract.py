@@ -1,0 +1,233 @@
+"""The run file contract (docs/dataset.md): names, dimensions, meanings and units.
+
+The one owner of the run file's layout: the coordinates, the variables with their
+``long_name`` and ``units``, the global attributes and the format version.
+``sperm.io`` writes the file by it, ``sperm.simulation`` builds the in-memory
+Dataset of a run without a file by it, and ``flowviz`` checks files against it,
+so that a file written elsewhere that follows it works, and one that does not
+gives an error naming what is missing. Units are those of the paper's scaling
+(docs/model.md section 1): L the flagellum length, tau0 the motor correlation
+time, B the bending rigidity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "AXES",
+    "CONVENTIONS",
+    "COORDINATES",
+    "DIMENSIONS",
+    "FORMAT_ATTR",
+    "FORMAT_VERSION",
+    "REQUIRED",
+    "REQUIRED_ATTRS",
+    "STATIC",
+    "TIME_SERIES",
+    "VARIABLES",
+    "RunFileError",
+    "Variable",
+    "check_format",
+    "check_run",
+    "coordinates",
+    "run_attrs",
+]
+
+#: the metadata conventions every file of the package follows (run files, sweep
+#: summaries, hysteresis loops, flow fields)
+CONVENTIONS = "CF-1.10"
+#: version of the run file layout; files of another version are refused (check_format)
+FORMAT_VERSION = 1
+#: global attribute holding FORMAT_VERSION
+FORMAT_ATTR = "sperm_run_format"
+#: the labels of the vector components (coordinate ``xyz``)
+AXES = ("x", "y", "z")
+
+#: dimension name -> meaning
+DIMENSIONS = {
+    "time": "saved instants (unlimited), in units of tau0",
+    "s": "arc length of the flagellum grid points, 0 (head junction) to 1 (tip)",
+    "element": "head boundary elements (triangles), one traction vector each",
+    "vertex": "head mesh vertices",
+    "corner": "the three vertices of a triangle",
+    "xyz": "vector component",
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One variable of the contract."""
+
+    name: str
+    dims: tuple[str, ...]
+    long_name: str
+    #: None for the component labels ``xyz``, which are strings
+    units: str | None
+    dtype: str = "f8"
+    #: False for the extras a run file may hold (docs/dataset.md "add more if useful")
+    required: bool = True
+    #: the CF ``axis`` attribute (``T`` for time), if any
+    axis: str | None = None
+
+    @property
+    def attrs(self) -> dict[str, str]:
+        """The variable's netCDF attributes: long_name, units and axis where given."""
+        out = {"long_name": self.long_name}
+        if self.units is not None:
+            out["units"] = self.units
+        if self.axis is not None:
+            out["axis"] = self.axis
+        return out
+
+
+_V = Variable
+#: the coordinate variables, written once when the file is created (``time`` grows)
+COORDINATES = (
+    _V("time", ("time",), "time", "tau0", axis="T"),
+    _V("s", ("s",), "arc length along the flagellum", "L"),
+    _V("xyz", ("xyz",), "vector component", None, dtype="str"),
+)
+#: variables with a time dimension, written once per saved step
+TIME_SERIES = (
+    _V("phi", ("time", "s"), "tangent angle of the centreline", "rad"),
+    _V("n_plus", ("time", "s"), "bound motor fraction on filament +", "1"),
+    _V("n_minus", ("time", "s"), "bound motor fraction on filament -", "1"),
+    _V("tension", ("time", "s"), "tangential contact force T", "B L-2"),
+    _V("normal_force", ("time", "s"), "normal contact force N", "B L-2"),
+    _V("x", ("time", "s", "xyz"), "centreline position, lab frame", "L"),
+    _V("f_flagellum", ("time", "s", "xyz"),
+       "force per unit length exerted by the flagellum on the fluid", "B L-3"),
+    _V("f_head", ("time", "element", "xyz"),
+       "traction exerted by the head on the fluid, lab frame", "B L-4"),
+    _V("head_center", ("time", "xyz"), "centre of the head spheroid, lab frame", "L"),
+    _V("head_angle", ("time",), "angle of the head major axis with e_x", "rad"),
+    _V("base_velocity", ("time", "xyz"), "velocity of the junction x(s=0)", "L tau0-1"),
+    _V("base_angular_velocity", ("time",), "angular velocity dphi/dt at s = 0", "rad tau0-1"),
+    _V("bending_energy", ("time",), "bending energy E = 1/2 int phi_s^2 ds", "B L-1"),
+    _V("active_power", ("time",), "active power P_a = mu_a int f_m dDelta/dt ds", "B L-1 tau0-1"),
+    _V("dissipation", ("time",), "viscous dissipation P_d (power exerted on the fluid)",
+       "B L-1 tau0-1"),
+    _V("active_work", ("time",), "active work int_0^t P_a dt, accumulated step by step",
+       "B L-1", required=False),
+    _V("dissipated_work", ("time",), "dissipated work int_0^t P_d dt, accumulated step by step",
+       "B L-1", required=False),
+    _V("mu_a", ("time",), "activity mu_a in force (Params.mu_a_at: a ramp of mu_a in time)", "1",
+       required=False),
+)
+
+#: variables without a time dimension, written once when the file is created
+STATIC = (
+    _V("s_weight", ("s",), "quadrature weights in s for integrals over the flagellum", "L"),
+    _V("head_vertices", ("vertex", "xyz"),
+       "head mesh vertices, body frame (centre at origin, major axis e_x, junction at +x pole)",
+       "L"),
+    _V("head_triangles", ("element", "corner"), "vertex indices of the head triangles", "1",
+       dtype="i4"),
+    _V("head_area", ("element",), "areas of the head triangles", "L2"),
+)
+
+VARIABLES = {v.name: v for v in (*TIME_SERIES, *STATIC)}
+#: the variables every run file holds
+REQUIRED = tuple(n for n, v in VARIABLES.items() if v.required)
+
+#: global attributes every run file carries
+REQUIRED_ATTRS = ("Sp", "mu_a", "xi_perp", "xi_par", "Nf", "Nh", "dt", "base", "head_rule")
+
+
+class RunFileError(ValueError):
+    """A file that is not a run file of the contract, or lacks part of it."""
+
+
+def coordinates(time, s) -> dict[str, tuple]:
+    """The coordinates of a run as xarray ``(dims, values, attrs)`` triples.
+
+    Parameters
+    ----------
+    time : (T,) float array
+        The saved instants, in units of tau0.
+    s : (Nf,) float array
+        The arc length of the flagellum's grid points.
+
+    Returns
+    -------
+    dict
+        ``{"time": ..., "s": ..., "xyz": ...}``, each ``(dims, values, attrs)`` with the
+        attributes of :data:`COORDINATES` and the labels :data:`AXES` for ``xyz``.
+    """
+    import numpy as np
+
+    values = {"time": time, "s": s, "xyz": np.array(AXES)}
+    return {v.name: (v.dims, values[v.name], v.attrs) for v in COORDINATES}
+
+
+def run_attrs(params: Mapping[str, Any], *, title: str, head_rule: str,
+              **provenance: Any) -> dict[str, Any]:
+    """The global attributes of a run: the conventions, the title, the provenance, the
+    format version, the head's element rule and every parameter.
+
+    Parameters
+    ----------
+    params : mapping
+        The parameters as attributes (``sperm.Params.to_attrs()``).
+    title : str
+        The file's ``title``.
+    head_rule : str
+        The triangle rule of the head's elements (``flowviz.quadrature.HEAD_RULE``).
+    **provenance
+        ``history``, ``source``, versions, commit, date of creation: written after the
+        title, in the order given.
+
+    Returns
+    -------
+    dict
+        The attributes, in the order they are written.
+    """
+    return {"Conventions": CONVENTIONS, "title": title, **provenance,
+            FORMAT_ATTR: FORMAT_VERSION, "head_rule": head_rule, **params}
+
+
+def check_format(attrs: Mapping[str, Any], source: str = "dataset") -> None:
+    """Raise RunFileError unless the global attributes ``attrs`` name this layout's version.
+
+    The one check of :data:`FORMAT_VERSION`: a file without :data:`FORMAT_ATTR` is not a
+    run file of ``sperm``, one of another version is refused (the simulator reads its
+    own layout only; flowviz checks variables instead, see :func:`check_run`).
+    """
+    if FORMAT_ATTR not in attrs:
+        raise RunFileError(f"{source} is not a sperm run file: "
+                           f"global attribute {FORMAT_ATTR} missing")
+    version = int(attrs[FORMAT_ATTR])
+    if version != FORMAT_VERSION:
+        raise RunFileError(f"{source} has run file format {FORMAT_ATTR} = {version}; this sperm "
+                           f"reads format {FORMAT_VERSION}")
+
+
+def check_run(ds, *, need=None, source: str = "dataset") -> None:
+    """Raise RunFileError naming every contract variable or attribute ``ds`` lacks.
+
+    ``ds`` is an xarray Dataset (or anything with ``variables``/``coords`` and
+    ``attrs``). ``need`` restricts the check to the given variable names
+    (default: every required variable of the contract). A variable with the wrong dimensions is
+    reported as well.
+    """
+    names = REQUIRED if need is None else tuple(need)
+    have = set(getattr(ds, "variables", {}))
+    missing = [n for n in names if n not in have]
+    wrong = []
+    for n in names:
+        if n in have and tuple(ds[n].dims) != VARIABLES[n].dims:
+            wrong.append(f"{n}{tuple(ds[n].dims)} (expected {VARIABLES[n].dims})")
+    attrs = getattr(ds, "attrs", {})
+    missing_attrs = [a for a in REQUIRED_ATTRS if a not in attrs] if need is None else []
+    if missing or wrong or missing_attrs:
+        parts = []
+        if missing:
+            parts.append("missing variable(s) " + ", ".join(missing))
+        if wrong:
+            parts.append("wrong dimensions " + ", ".join(wrong))
+        if missing_attrs:
+            parts.append("missing attribute(s) " + ", ".join(missing_attrs))
+        raise RunFileError(f"{source} is not a complete run file: " + "; ".join(parts))
