@@ -21,9 +21,9 @@ from dataclasses import asdict
 import numpy as np
 import xarray as xr
 
+from flowviz.base.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.fields import COMPONENTS, QUANTITIES, Targets, iter_frames
 from flowviz.grids import BeatWindow, beat_window, comoving_frame, window_weights
-from flowviz.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 
 __all__ = ["time_average"]
 

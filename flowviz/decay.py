@@ -41,9 +41,9 @@ import xarray as xr
 
 from flowviz.average import time_average
 from flowviz.base import checks
+from flowviz.base.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.fields import velocity
 from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
-from flowviz.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.moments import dipole_velocity, lab_moments, multipoles
 
 __all__ = ["DIRECTIONS", "decay_fit", "decay_profile", "fit_power_law", "predicted_speed",
@@ -183,7 +183,7 @@ def predicted_speed(ds: xr.Dataset, points: np.ndarray, when, frame) -> np.ndarr
 
     Parameters
     ----------
-    ds : run Dataset (checked by flowviz.io.open_run, with the attribute epsilon)
+    ds : run Dataset (checked by flowviz.base.io.open_run, with the attribute epsilon)
     points : (M, 3) targets: co-moving frame coordinates for a beat average, lab
         positions for an instant
     when : a flowviz.grids.BeatWindow (the beat-mean dipole in the co-moving

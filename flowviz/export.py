@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from flowviz.base import checks
+from flowviz.base.io import open_run
 from flowviz.fields import Targets, iter_frames, select_times
 from flowviz.grids import (
     MOVIE_RESOLUTION,
@@ -27,7 +28,6 @@ from flowviz.grids import (
     movie_grid,
     swimmer_geometry,
 )
-from flowviz.io import open_run
 
 __all__ = ["export_vtk", "head_mesh", "plane_mesh", "polyline"]
 

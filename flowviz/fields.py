@@ -22,8 +22,8 @@ import numpy as np
 import xarray as xr
 
 from flowviz.base import checks
+from flowviz.base.io import open_run
 from flowviz.grids import ComovingFrame, comoving_frame, grid_points
-from flowviz.io import open_run
 from flowviz.sources import InstantFlow, instant
 
 __all__ = [

@@ -25,6 +25,8 @@ import numpy as np
 import xarray as xr
 
 from flowviz.base import checks
+from flowviz.base.contract import rotation_z
+from flowviz.sources import instant
 
 __all__ = [
     "FRAMES",
@@ -54,12 +56,6 @@ SNAPSHOT_MARGIN = 0.4
 MOVIE_RESOLUTION = 160
 #: extents sampled over the selected instants for the default movie grid
 _EXTENT_SAMPLES = 40
-
-
-def rotation_z(angle: float) -> np.ndarray:
-    """R(angle), the 3 x 3 rotation by ``angle`` about e_z (docs/dataset.md, head_vertices)."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def plane_grid(
@@ -352,8 +348,6 @@ def swimmer_geometry(ds: xr.Dataset, index: int, frame: ComovingFrame | None = N
     R(head_angle) head_vertices), or coordinates of the co-moving ``frame``
     (flowviz.grids.ComovingFrame.to_frame) when one is given.
     """
-    from flowviz.sources import instant  # sources stands on this module (rotation_z)
-
     inst = instant(ds, index)
     x, verts = inst.x, inst.head_vertices
     if frame is not None:

@@ -58,8 +58,8 @@ import math
 import numpy as np
 import xarray as xr
 
+from flowviz.base.io import FLOW_ATTRS, FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
-from flowviz.io import FLOW_ATTRS, FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.quadrature import element_quadrature
 
 __all__ = [

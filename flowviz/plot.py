@@ -34,6 +34,7 @@ import numpy as np
 import xarray as xr
 
 from flowviz.base import checks
+from flowviz.base.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.decay import FAR_FIELD
 from flowviz.fields import ROBUST_PERCENTILE, robust_limit
 from flowviz.grids import (
@@ -45,7 +46,6 @@ from flowviz.grids import (
     swept_extent,
     swimmer_geometry,
 )
-from flowviz.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 
 __all__ = [
     "KINDS",

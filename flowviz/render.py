@@ -29,10 +29,10 @@ import numpy as np
 import xarray as xr
 
 from flowviz.base import checks
+from flowviz.base.io import open_run
 from flowviz.export import export_vtk, head_mesh, plane_mesh, polyline
 from flowviz.fields import ROBUST_PERCENTILE, Targets, iter_frames, robust_limit, select_times
 from flowviz.grids import MOVIE_RESOLUTION, PLANES, comoving_frame, movie_grid, swimmer_geometry
-from flowviz.io import open_run
 
 __all__ = [
     "LIMIT_FRAMES",

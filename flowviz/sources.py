@@ -51,6 +51,7 @@ from numba import njit, prange
 from scipy.interpolate import CubicSpline
 
 from flowviz.base import checks
+from flowviz.base.contract import rotation_z
 from flowviz.base.kernels import (
     PAD,
     block_into,
@@ -61,7 +62,6 @@ from flowviz.base.kernels import (
     stokeslet_gradient_sum,
     stokeslet_sum,
 )
-from flowviz.grids import rotation_z
 from flowviz.quadrature import NEAR_FACTOR, SingleLayer
 
 __all__ = [
@@ -117,7 +117,8 @@ class Instant:
 
 
 def instant(ds: xr.Dataset, index: int) -> Instant:
-    """The sources of saved instant ``index`` of a run Dataset (checked by flowviz.io.open_run).
+    """The sources of saved instant ``index`` of a run Dataset (checked by
+    flowviz.base.io.open_run).
 
     Only that instant's records are read, so a lazily opened file is never
     loaded whole.

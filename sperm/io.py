@@ -623,7 +623,7 @@ def _check_format(nc, path: Path) -> None:
 
 # -- reading ---------------------------------------------------------------------
 def open_run(path: str | os.PathLike):
-    """Open a run file as an xarray.Dataset: flowviz.io.open_run, every variable and
+    """Open a run file as an xarray.Dataset: flowviz.base.io.open_run, every variable and
     attribute of the contract required, after the format-version check.
 
     Parameters
@@ -644,7 +644,7 @@ def open_run(path: str | os.PathLike):
         Naming what is wrong: not a netCDF file, not a sperm run, another format
         version, missing variables or attributes (no record flushed yet).
     """
-    from flowviz.io import open_run as open_flowviz_run
+    from flowviz.base.io import open_run as open_flowviz_run
 
     path = Path(path)
     if not path.is_file():

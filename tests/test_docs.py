@@ -24,7 +24,7 @@ def test_examples_run(name):
     assert result.failed == 0, f"{result.failed} of {result.attempted} examples of {name} failed"
 
 
-@pytest.mark.parametrize("name", ["kernels", "periodic", "contract", "checks", "lazy",
+@pytest.mark.parametrize("name", ["kernels", "periodic", "contract", "io", "checks", "lazy",
                                   "cliframe"])
 def test_base_modules_keep_their_former_names(name):
     base = importlib.import_module(f"flowviz.base.{name}")

@@ -12,6 +12,7 @@ time, B the bending rigidity.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -33,6 +34,7 @@ __all__ = [
     "check_format",
     "check_run",
     "coordinates",
+    "rotation_z",
     "run_attrs",
 ]
 
@@ -139,6 +141,25 @@ REQUIRED_ATTRS = ("Sp", "mu_a", "xi_perp", "xi_par", "Nf", "Nh", "dt", "base", "
 
 class RunFileError(ValueError):
     """A file that is not a run file of the contract, or lacks part of it."""
+
+
+def rotation_z(angle: float):
+    """R(angle), the 3 x 3 rotation by ``angle`` about e_z: the head's body frame to the
+    lab frame (lab vertex = head_center + R(head_angle) head_vertices, docs/dataset.md).
+
+    Parameters
+    ----------
+    angle : float
+        The angle, rad.
+
+    Returns
+    -------
+    (3, 3) float array
+    """
+    import numpy as np
+
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def coordinates(time, s) -> dict[str, tuple]:

@@ -98,9 +98,9 @@ def _create(path: str, grid, targets, quantities, precision: str, run: str):
 
 
 def run(args: argparse.Namespace) -> int:
+    from flowviz.base.io import open_run
     from flowviz.fields import Targets, iter_frames, select_times
     from flowviz.grids import comoving_frame
-    from flowviz.io import open_run
 
     out_path = args.output
     refuse_existing(out_path, args.overwrite)

@@ -65,7 +65,7 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
-    from flowviz.io import open_run
+    from flowviz.base.io import open_run
     from flowviz.render import render_movie
 
     refuse_existing(args.output, args.overwrite)
