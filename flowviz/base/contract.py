@@ -17,6 +17,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "AXES",
     "CONVENTIONS",
@@ -143,7 +145,7 @@ class RunFileError(ValueError):
     """A file that is not a run file of the contract, or lacks part of it."""
 
 
-def rotation_z(angle: float):
+def rotation_z(angle: float) -> np.ndarray:
     """R(angle), the 3 x 3 rotation by ``angle`` about e_z: the head's body frame to the
     lab frame (lab vertex = head_center + R(head_angle) head_vertices, docs/dataset.md).
 
@@ -156,8 +158,6 @@ def rotation_z(angle: float):
     -------
     (3, 3) float array
     """
-    import numpy as np
-
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -178,8 +178,6 @@ def coordinates(time, s) -> dict[str, tuple]:
         ``{"time": ..., "s": ..., "xyz": ...}``, each ``(dims, values, attrs)`` with the
         attributes of :data:`COORDINATES` and the labels :data:`AXES` for ``xyz``.
     """
-    import numpy as np
-
     values = {"time": time, "s": s, "xyz": np.array(AXES)}
     return {v.name: (v.dims, values[v.name], v.attrs) for v in COORDINATES}
 
