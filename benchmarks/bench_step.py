@@ -6,7 +6,7 @@ For each configuration: the time of one SBDF2 step of the free nonlocal swimmer
 (docs/model.md sections 7, 8) and of its parts, and the floor that each part's
 operation count implies at the machine's measured rates (a dense float64
 matrix-vector product for A_hh^-1, and the serial Stokeslet kernel's pairs per
-second from flowviz.kernels):
+second from flowviz.base.kernels):
 
 - border rows: 3 Stokeslet sums (Nf targets x Nh sources) for the functionals q_k;
 - banded LU: assembly, dgbtrf and the Schur complement of the 3 border unknowns;
@@ -31,12 +31,12 @@ import time
 
 import numpy as np
 
-from flowviz.kernels import stokeslet_sum
+from flowviz.base.kernels import stokeslet_sum
 from flowviz.quadrature import HEAD_RULE, triangle_rule
 from sperm import Params
 from sperm.hydro import slender
+from sperm.hydro.coupling import _matvec
 from sperm.simulation import Simulation, SimulationError
-from sperm.swimmer import _matvec
 
 
 def _best(fn, repeat: int) -> float:
@@ -80,7 +80,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
         print(f"  {name:40s} {1e3 * _best(fn, reps):8.3f} ms")
 
     # floors from measured machine rates
-    a_inv = sw._A_inv
+    a_inv = sw.coupling.A_inv
     vec = np.ones(a_inv.shape[1])
     t_matvec = _best(lambda: _matvec(a_inv, vec), reps)
     big = np.random.default_rng(0).standard_normal((2000, 3))

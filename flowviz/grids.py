@@ -24,7 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from flowviz import checks
+from flowviz.base import checks
+from flowviz.base.contract import rotation_z
+from flowviz.sources import instant
 
 __all__ = [
     "FRAMES",
@@ -34,9 +36,13 @@ __all__ = [
     "beat_window",
     "comoving_frame",
     "grid_points",
+    "movie_grid",
     "plane_grid",
     "rotation_z",
     "run_extent",
+    "snapshot_extent",
+    "swept_extent",
+    "swimmer_geometry",
     "window_weights",
 ]
 
@@ -44,12 +50,12 @@ FRAMES = checks.FRAMES
 #: plane name -> (first axis, second axis, normal axis) as component indices
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
 _AXIS = "xyz"
-
-
-def rotation_z(angle: float) -> np.ndarray:
-    """R(angle), the 3 x 3 rotation by ``angle`` about e_z (docs/dataset.md, head_vertices)."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+#: margin around the cell of the default snapshot extent, units of L
+SNAPSHOT_MARGIN = 0.4
+#: grid points along the longer side of the default movie grid
+MOVIE_RESOLUTION = 160
+#: extents sampled over the selected instants for the default movie grid
+_EXTENT_SAMPLES = 40
 
 
 def plane_grid(
@@ -63,18 +69,31 @@ def plane_grid(
 
     Parameters
     ----------
-    extent : (min1, max1, min2, max2) of the two in-plane axes (units of L),
-        e.g. (xmin, xmax, ymin, ymax) for plane "xy"; min < max
-    resolution : points along each axis, an int (both) or (n1, n2), each >= 2
-    plane : "xy" (the plane of the beat, default), "xz" or "yz"
-    offset : value of the third coordinate (z for "xy")
-    frame : "lab" or "body" (co-moving, see the module docstring)
+    extent : (4,) float sequence
+        (min1, max1, min2, max2) of the two in-plane axes (units of L), e.g.
+        (xmin, xmax, ymin, ymax) for plane "xy"; min < max.
+    resolution : int or (2,) int sequence, optional
+        Points along each axis, one int for both or (n1, n2), each >= 2.
+    plane : {"xy", "xz", "yz"}, optional
+        "xy" (the plane of the beat, default), "xz" or "yz".
+    offset : float, optional
+        The value of the third coordinate (z for "xy").
+    frame : {"lab", "body"}, optional
+        "lab" or "body" (co-moving, see the module docstring).
 
     Returns
     -------
-    xarray.Dataset with 1-D coordinates named by the plane's axes (dims ordered
-    (second, first), e.g. ("y", "x")), the normal axis as a scalar coordinate,
-    and attributes ``frame`` and ``plane``.
+    xarray.Dataset
+        Coordinates only: the two in-plane axes, (n1,) and (n2,), named by the plane
+        (dims ordered (second, first), e.g. ("y", "x")), the normal axis as a scalar
+        coordinate, and the attributes ``frame`` and ``plane``.
+
+    Examples
+    --------
+    >>> import flowviz
+    >>> grid = flowviz.plane_grid((-1.0, 1.0, -0.5, 0.5), (5, 3))
+    >>> dict(grid.sizes), grid.attrs["plane"], float(grid.z)
+    ({'y': 3, 'x': 5}, 'xy', 0.0)
     """
     checks.choice("plane", plane, PLANES)
     checks.frame(frame)
@@ -159,7 +178,7 @@ def beat_window(
 ) -> BeatWindow:
     """The last ``n_periods`` whole beats of a run, after the transient.
 
-    Without ``period``, flowviz.periodic.periodicity (the package's one period
+    Without ``period``, flowviz.base.periodic.periodicity (the package's one period
     detection, docs/model.md §10.1) finds the period of the tangent angle
     phi(time, s) and the transient (automatic unless ``transient`` is given),
     and a run that does not oscillate raises ValueError. With ``period`` given,
@@ -176,7 +195,7 @@ def beat_window(
             f"transient must be in [0, {t[-1] - t[0]!r}) (the run's duration), got {transient!r}"
         )
     if period is None:
-        from flowviz.periodic import periodicity
+        from flowviz.base.periodic import periodicity
 
         beat = periodicity(t, np.asarray(ds["phi"].values, dtype=float), transient=transient)
         if not beat.oscillating:
@@ -282,8 +301,22 @@ def run_extent(
 ) -> tuple[float, float, float, float]:
     """The in-plane box holding the cell (flagellum and head) at every saved time, plus margin.
 
-    A default extent for ``plane_grid``; ``comoving`` is the frame for frame="body"
-    (default ``comoving_frame(ds)``).
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A contract Dataset (x, head_center, head_vertices over its saved times).
+    frame : {"lab", "body"}, optional
+        The frame of the box.
+    plane : {"xy", "xz", "yz"}, optional
+    margin : float, optional
+        Added on every side, units of L.
+    comoving : ComovingFrame or None, optional
+        The frame for frame="body" (default ``comoving_frame(ds)``).
+
+    Returns
+    -------
+    (min1, max1, min2, max2) : tuple of 4 floats
+        A default extent for :func:`plane_grid`.
     """
     checks.frame(frame)
     checks.choice("plane", plane, PLANES)
@@ -302,3 +335,98 @@ def run_extent(
     lo2 = min(x[..., b].min(), xh[:, b].min() - radius) - margin
     hi2 = max(x[..., b].max(), xh[:, b].max() + radius) + margin
     return (float(lo1), float(hi1), float(lo2), float(hi2))
+
+
+# -- the swimmer's geometry and the boxes it sweeps ---------------------------------------
+
+
+def swimmer_geometry(ds: xr.Dataset, index: int, frame: ComovingFrame | None = None):
+    """The swimmer of saved instant ``index``: (centreline (Nf, 3), head vertices (Nv, 3),
+    head triangles (Nh, 3)).
+
+    Positions are lab positions (flowviz.sources.instant: head_center +
+    R(head_angle) head_vertices), or coordinates of the co-moving ``frame``
+    (flowviz.grids.ComovingFrame.to_frame) when one is given.
+    """
+    inst = instant(ds, index)
+    x, verts = inst.x, inst.head_vertices
+    if frame is not None:
+        x = frame.to_frame(x, inst.time)
+        verts = frame.to_frame(verts, inst.time) if verts.size else verts
+    return x, verts, inst.head_triangles
+
+
+def snapshot_extent(
+    ds: xr.Dataset,
+    index: int,
+    frame: ComovingFrame | None = None,
+    plane: str = "xy",
+    margin: float = SNAPSHOT_MARGIN,
+) -> tuple[float, float, float, float]:
+    """The in-plane box of the swimmer at instant ``index`` plus ``margin`` (units of L),
+    a default extent for flowviz.plane_grid."""
+    if not (math.isfinite(margin) and margin > 0):
+        raise ValueError(f"margin must be a positive number (units of L), got {margin!r}")
+    x, verts, _ = swimmer_geometry(ds, index, frame)
+    pts = np.vstack([x, verts]) if verts.size else x
+    a, b, _ = PLANES[plane]
+    return (
+        float(pts[:, a].min() - margin),
+        float(pts[:, a].max() + margin),
+        float(pts[:, b].min() - margin),
+        float(pts[:, b].max() + margin),
+    )
+
+
+def swept_extent(
+    ds: xr.Dataset,
+    indices,
+    frame: ComovingFrame | None = None,
+    plane: str = "xy",
+    margin: float = SNAPSHOT_MARGIN,
+) -> tuple[float, float, float, float]:
+    """The in-plane box holding the swimmer at every saved index of ``indices`` plus margin."""
+    boxes = np.array([snapshot_extent(ds, int(k), frame, plane, margin) for k in indices])
+    if boxes.size == 0:
+        raise ValueError("swept_extent needs at least one saved index")
+    return (float(boxes[:, 0].min()), float(boxes[:, 1].max()), float(boxes[:, 2].min()),
+            float(boxes[:, 3].max()))
+
+
+def movie_grid(ds: xr.Dataset, indices, frame: str = "lab", plane: str = "xy",
+               resolution: int = MOVIE_RESOLUTION, comoving=None,
+               offset: float = 0.0) -> xr.Dataset:
+    """A plane grid holding the swimmer at every instant of ``indices`` (swept_extent):
+    the default grid of movies and of the ParaView export.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A contract Dataset.
+    indices : (k,) int array
+        The saved instants (at most 40 of them, evenly spread, are sampled).
+    frame : {"lab", "body"}, optional
+    plane : {"xy", "xz", "yz"}, optional
+    resolution : int, optional
+        Points along the longer side, >= 8; square cells.
+    comoving : ComovingFrame or None, optional
+        The frame for frame="body" (default ``comoving_frame(ds)``).
+    offset : float, optional
+        The normal coordinate.
+
+    Returns
+    -------
+    xarray.Dataset
+        A grid of :func:`plane_grid`.
+    """
+    resolution = checks.integer("resolution", resolution, 8)
+    if frame == "body" and comoving is None:
+        comoving = comoving_frame(ds)
+    picks = np.asarray(indices)
+    if picks.size > _EXTENT_SAMPLES:
+        picks = picks[np.linspace(0, picks.size - 1, _EXTENT_SAMPLES).round().astype(int)]
+    extent = swept_extent(ds, picks, comoving if frame == "body" else None, plane)
+    w, h = extent[1] - extent[0], extent[3] - extent[2]
+    n1 = resolution if w >= h else max(8, round(resolution * w / h))
+    n2 = resolution if h > w else max(8, round(resolution * h / w))
+    return plane_grid(extent, (n1, n2), plane=plane, offset=offset, frame=frame)

@@ -15,6 +15,7 @@ from datetime import UTC, datetime
 import numpy as np
 
 from flowviz import __version__
+from flowviz.base.contract import CONVENTIONS
 from flowviz.cli._args import add_selection_options, refuse_existing, run_command, time_window
 
 QUANTITY_CHOICES = ("velocity", "vorticity")
@@ -61,7 +62,7 @@ def _create(path: str, grid, targets, quantities, precision: str, run: str):
     nc = netCDF4.Dataset(path, "w", format="NETCDF4")
     nc.setncatts({
         "title": "flow field of a swimmer run (flowviz field)",
-        "Conventions": "CF-1.10",
+        "Conventions": CONVENTIONS,
         "source_run": os.path.abspath(run),
         "history": f"{datetime.now(UTC).isoformat(timespec='seconds')}: flowviz field "
                    + " ".join(sys.argv[1:]),
@@ -97,9 +98,9 @@ def _create(path: str, grid, targets, quantities, precision: str, run: str):
 
 
 def run(args: argparse.Namespace) -> int:
+    from flowviz.base.io import open_run
     from flowviz.fields import Targets, iter_frames, select_times
     from flowviz.grids import comoving_frame
-    from flowviz.io import open_run
 
     out_path = args.output
     refuse_existing(out_path, args.overwrite)

@@ -5,7 +5,7 @@ T = N = 0, with local drag (resistive force theory) and a prolate spheroidal
 head of semi-axes (a1, a2, a2), its major axis along the flagellum and attached
 at its pole (centre a distance a1 behind the junction, along -t; the sphere is
 a1 = a2; article Appendix, Eqs. (A7)-(A11)), perturbations phi = Phi(s) e^{sigma t},
-N, nbar = n+ - n- obey the linearised Eqs. (eq:norbal), (eq:mombal), (eq:active) and (eq:dynein)
+N, nbar = n+ - n- obey the linearised paper Eqs. (13), (14), (15) and (16)
 (the tension decouples at this order; docs/model.md §9.1):
 
     N_ss                                    = Sp^4 sigma phi,
@@ -24,8 +24,8 @@ M(1) = phi_s(1) = 0; at the base
 
 - ``"clamped"``: phi(0) = 0 and v_n(0) = N_s(0)/Sp^4 = 0;
 - ``"hinged"``:  N_s(0) = 0 and M(0) = int_0^1 N ds = 0;
-- ``"free"``:    the head's normal force and torque balances, Eqs. (eq:BC1),
-  (eq:BC2) with Stokes drag (article Eqs. (A7), (A8) with r = a1),
+- ``"free"``:    the head's normal force and torque balances, paper Eqs. (18),
+  (19) with Stokes drag (article Eqs. (A7), (A8) with r = a1),
   N(0) = zeta_t (N_s(0)/Sp^4 - a1 sigma phi(0)) and
   a1 N(0) + int_0^1 N ds = zeta_r sigma phi(0),
   zeta_t = 3 a1 Sp^4 D^n / (4 xi_perp), zeta_r = a1^3 Sp^4 D^Omega / xi_perp,
@@ -55,7 +55,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from flowviz import checks
+from flowviz.base import checks
 from sperm import dynein
 from sperm.hydro.exact import prolate_spheroid_resistance
 from sperm.params import ParameterError, Params
@@ -325,7 +325,7 @@ class LinearisedSwimmer:
         zero = np.zeros((n, n))
         delta = eye.copy()
         delta[:, 0] -= 1.0  # Delta = phi - phi(0)
-        # linearised kinetics of nbar at the quiescent state (Eq. (eq:dynein))
+        # linearised kinetics of nbar at the quiescent state (paper Eq. (16))
         rate_plus, gain_plus = dynein.reaction_derivatives(p.n0, 1, 0.0, p)
         _, gain_minus = dynein.reaction_derivatives(p.n0, -1, 0.0, p)
         rate = -float(rate_plus)  # k = eta + (1 - eta) e^fbar
@@ -702,11 +702,35 @@ def stability(
     n_cheb: int = N_CHEB,
     **model: float,
 ) -> np.ndarray:
-    """Dominant eigenvalue sigma(Sp, mu_a) on the broadcast grid of ``Sp`` and ``mu_a``.
+    """Dominant eigenvalue sigma(Sp, mu_a) of the straight swimmer on a grid of Sp, mu_a.
 
-    ``model`` sets other fields of sperm.Params (mu, zeta, eta, fbar, D,
-    epsilon, head_semi_axes is a keyword of its own). Returns a complex array of
-    the broadcast shape (Im >= 0 for a complex pair).
+    The linear stability of docs/model.md §9: the eigenvalue of largest real part of
+    the linearised problem (Chebyshev collocation), Re sigma > 0 above the Hopf
+    threshold.
+
+    Parameters
+    ----------
+    Sp, mu_a : float or float array
+        Sperm numbers and activities, broadcast against each other.
+    head_radius : float or None, optional
+        The head as a sphere of this radius (units of L), free base only.
+    head_semi_axes : (2,) or (3,) float sequence or None, optional
+        The head as a prolate spheroid (a1, a2[, a2]) attached at its pole; by default
+        ``Params.head_semi_axes`` (unless ``head_radius`` is given).
+    head_friction : {"exact", "article"}, optional
+        Form of the rotational friction factor (:func:`head_friction_factors`).
+    base : {"free", "clamped", "hinged"}, optional
+        The base condition.
+    n_cheb : int, optional
+        Chebyshev collocation points.
+    **model : float
+        Other fields of sperm.Params (mu, zeta, eta, fbar, D, epsilon).
+
+    Returns
+    -------
+    complex array
+        sigma, of the broadcast shape of ``Sp`` and ``mu_a`` (Im >= 0 for a complex
+        pair), units 1/tau0.
     """
     sp_b, mu_b = np.broadcast_arrays(np.asarray(Sp, dtype=float), np.asarray(mu_a, dtype=float))
     out = np.empty(sp_b.shape, dtype=complex)
@@ -723,5 +747,5 @@ def stability(
     return out
 
 
-for _f in (spectrum, dominant_eigenvalue, thresholds, hopf_threshold, stability):
+for _f in (spectrum, dominant_eigenvalue, thresholds, hopf_threshold):
     _f.__doc__ += _HEAD_DOC
