@@ -58,6 +58,8 @@ from flowviz.base.kernels import (
     _rsqrt_f64,
     _target_sum_exact,
     _wide_vectors,
+    double_kernel,
+    measure_double_kernels,
     stokeslet_sum,
 )
 
@@ -293,6 +295,9 @@ def main(argv=None):
     exact_sum(small, y, f)
     compile_s = time.perf_counter() - t0
     op_ns, limits = machine_limits()
+    choice = {name: 4096 * 256 / sec / 1e9 for name, sec in measure_double_kernels().items()}
+    print(f"double-precision kernel of this CPU: {double_kernel()} (serial, 256 x 4096 "
+          f"pairs: " + ", ".join(f"{k} {v:.2f} Gpairs/s" for k, v in choice.items()) + ")")
 
     kernels = {
         "numpy": lambda x: numpy_reference(x, y, f),

@@ -348,3 +348,76 @@ def test_reference_comparison_without_jit():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"
+
+
+# -- the double-precision kernel of this CPU (docs/model.md §2.3) ---------------------------
+@pytest.fixture
+def fresh_choice(monkeypatch, tmp_path):
+    """A process that has not chosen its double kernel yet, with an empty cache."""
+    from flowviz.base import kernels
+
+    monkeypatch.setattr(kernels, "_chosen", {})
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv(kernels.KERNEL_ENV, raising=False)
+    return kernels
+
+
+@pytest.mark.parametrize("kernel", ["estimate", "exact"])
+def test_both_double_kernels_match_the_reference(rng, fresh_choice, monkeypatch, kernel):
+    """Sums, gradients and segmented sums by either kernel agree with numpy (1e-12)."""
+    monkeypatch.setenv(fresh_choice.KERNEL_ENV, kernel)
+    assert fresh_choice.double_kernel() == kernel
+    for parallel in (False, True):
+        x, y, f = random_problem(rng)
+        assert relative_error(stokeslet_sum(x, y, f, parallel=parallel),
+                              reference_sum(x, y, f)) < TOLERANCE["double"]
+        assert relative_error(stokeslet_gradient_sum(x, y, f, parallel=parallel),
+                              reference_gradient(x, y, f)) < TOLERANCE["double"]
+        x, y, f, offsets = segmented_problem(rng)
+        u = stokeslet_sum_segments(x, y, f, offsets, parallel=parallel)
+        for i in range(0, x.shape[0], 7):
+            sl = slice(offsets[i], offsets[i + 1])
+            if sl.stop > sl.start:
+                ref = reference_sum(x[i : i + 1], y[sl], f[sl])[0]
+                assert relative_error(u[i], ref) < TOLERANCE["double"], i
+
+
+def test_the_double_kernel_is_measured_once_and_cached(fresh_choice, monkeypatch):
+    """No pin: measured (the faster, 'estimate' unless 'exact' is 5 % faster), written
+    to the cache under this CPU's key; the next process reads the cache and measures
+    nothing."""
+    import json
+
+    calls = []
+
+    def fake_measure():
+        calls.append(1)
+        return {"estimate": 1.0, "exact": 0.5}
+
+    monkeypatch.setattr(fresh_choice, "measure_double_kernels", fake_measure)
+    assert fresh_choice.double_kernel() == "exact"
+    assert fresh_choice.double_kernel() == "exact" and len(calls) == 1
+    cached = json.loads(fresh_choice._cache_file().read_text())
+    assert cached[fresh_choice._cpu_key()]["kernel"] == "exact"
+    monkeypatch.setattr(fresh_choice, "_chosen", {})
+    monkeypatch.setattr(fresh_choice, "measure_double_kernels",
+                        lambda: pytest.fail("measured although cached"))
+    assert fresh_choice.double_kernel() == "exact"
+
+
+def test_a_near_tie_keeps_the_estimate(fresh_choice, monkeypatch):
+    monkeypatch.setattr(fresh_choice, "measure_double_kernels",
+                        lambda: {"estimate": 1.0, "exact": 0.97})
+    assert fresh_choice.double_kernel() == "estimate"
+
+
+def test_a_bad_pinned_kernel_is_a_named_error(fresh_choice, monkeypatch):
+    monkeypatch.setenv(fresh_choice.KERNEL_ENV, "fastest")
+    with pytest.raises(ValueError, match="FLOWVIZ_DOUBLE_KERNEL"):
+        fresh_choice.double_kernel()
+
+
+def test_measurement_times_both_kernels(fresh_choice):
+    seconds = fresh_choice.measure_double_kernels(n_targets=16, n_sources=256, repeat=2)
+    assert set(seconds) == set(fresh_choice.DOUBLE_KERNELS)
+    assert all(0.0 < v < 1.0 for v in seconds.values())

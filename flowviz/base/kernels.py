@@ -15,7 +15,10 @@ in double precision by a Newton step and a second-order step (about 1 ulp); in
 single precision it is the hardware estimate with one Newton step. A target with a
 pair closer than the estimate allows (a nonzero |r|^2 below 1e-36) is recomputed with
 the exact kernel (sqrt and divide in double precision); large coordinates are scaled
-by a power of two first (see _prepare). The parallel kernels split the targets over
+by a power of two first (see _prepare). Where sqrt and divide are faster than the
+estimate (some AVX2 CPUs), the double-precision sums use the exact kernel instead:
+:func:`double_kernel` measures both once per CPU and caches the choice
+(docs/model.md §2.3). The parallel kernels split the targets over
 numba threads; the serial kernels (``parallel=False``) are for the small sums inside
 the time step. The segmented sums (stokeslet_sum_segments,
 stokeslet_gradient_sum_segments) run the same per-target sums, each target over its
@@ -34,13 +37,16 @@ from numba.extending import intrinsic
 from flowviz.base import checks
 
 __all__ = [
+    "DOUBLE_KERNELS",
     "PAD",
     "block_gradient",
     "block_into",
     "block_sum",
     "check_points",
+    "double_kernel",
     "finish_block",
     "kernel_frame",
+    "measure_double_kernels",
     "serial_and_parallel",
     "stokeslet_gradient_sum",
     "stokeslet_gradient_sum_segments",
@@ -567,10 +573,19 @@ def _target_loops(target_range):
             out[i, 1] = u1
             out[i, 2] = u2
 
+    def sum_exact(t, s, out):
+        for i in target_range(t.shape[0]):
+            u = _target_sum_exact(t[i, 0], t[i, 1], t[i, 2], s)
+            out[i, 0], out[i, 1], out[i, 2] = u
+
     def gradient_f64(t, s, out):
         for i in target_range(t.shape[0]):
             g = _target_gradient_f64(t[i, 0], t[i, 1], t[i, 2], s)
             _store_gradient(out, i, g)
+
+    def gradient_exact(t, s, out):
+        for i in target_range(t.shape[0]):
+            _store_gradient(out, i, _target_gradient_exact(t[i, 0], t[i, 1], t[i, 2], s))
 
     def gradient_f32(t, s, t64, s64, out):
         for i in target_range(t.shape[0]):
@@ -596,11 +611,22 @@ def _target_loops(target_range):
             out[i, 1] = u1
             out[i, 2] = u2
 
+    def segments_sum_exact(t, b, offsets, segment, out):
+        for i in target_range(t.shape[0]):
+            s = _segment(b, offsets, segment[i])
+            u = _target_sum_exact(t[i, 0], t[i, 1], t[i, 2], s)
+            out[i, 0], out[i, 1], out[i, 2] = u
+
     def segments_gradient_f64(t, b, offsets, segment, out):
         for i in target_range(t.shape[0]):
             s = _segment(b, offsets, segment[i])
             g = _target_gradient_f64(t[i, 0], t[i, 1], t[i, 2], s)
             _store_gradient(out, i, g)
+
+    def segments_gradient_exact(t, b, offsets, segment, out):
+        for i in target_range(t.shape[0]):
+            s = _segment(b, offsets, segment[i])
+            _store_gradient(out, i, _target_gradient_exact(t[i, 0], t[i, 1], t[i, 2], s))
 
     def segments_gradient_f32(t, b, t64, b64, offsets, segment, out):
         for i in target_range(t.shape[0]):
@@ -612,19 +638,149 @@ def _target_loops(target_range):
             _store_gradient(out, i, g)
 
     return {
-        ("sum", "double"): sum_f64,
+        ("sum", "estimate"): sum_f64,
+        ("sum", "exact"): sum_exact,
         ("sum", "single"): sum_f32,
-        ("gradient", "double"): gradient_f64,
+        ("gradient", "estimate"): gradient_f64,
+        ("gradient", "exact"): gradient_exact,
         ("gradient", "single"): gradient_f32,
-        ("segments sum", "double"): segments_sum_f64,
+        ("segments sum", "estimate"): segments_sum_f64,
+        ("segments sum", "exact"): segments_sum_exact,
         ("segments sum", "single"): segments_sum_f32,
-        ("segments gradient", "double"): segments_gradient_f64,
+        ("segments gradient", "estimate"): segments_gradient_f64,
+        ("segments gradient", "exact"): segments_gradient_exact,
         ("segments gradient", "single"): segments_gradient_f32,
     }
 
 
 _LOOPS = serial_and_parallel(_target_loops)
-"""_LOOPS[parallel][(quantity, precision)]: the compiled loops over targets."""
+"""_LOOPS[parallel][(quantity, kernel)]: the compiled loops over targets; kernel is
+"single" or one of DOUBLE_KERNELS."""
+
+# --------------------------------------------------------------------------------------
+# The double-precision kernel of this CPU
+# --------------------------------------------------------------------------------------
+DOUBLE_KERNELS = ("estimate", "exact")
+"""The two double-precision kernels: 1/|r| from the float32 estimate refined in double
+precision (fastest with 512-bit vectors), or from sqrt and divide (fastest on some
+AVX2 CPUs, e.g. AMD Zen 3: 1.42 against 0.75 Gpairs/s there). Both are ~1 ulp."""
+KERNEL_ENV = "FLOWVIZ_DOUBLE_KERNEL"
+"""Environment variable that pins the double-precision kernel (one of DOUBLE_KERNELS)."""
+_chosen: dict[str, str] = {}
+
+
+def _cpu_key() -> str:
+    """What identifies this CPU's choice: model name, vector extensions, numba version."""
+    import numba
+
+    model, flags = "", ""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() == "model name" and not model:
+                    model = value.strip()
+                elif key.strip() == "flags" and not flags:
+                    flags = " ".join(x for x in value.split() if x.startswith(("avx", "fma")))
+    except OSError:
+        import platform
+
+        model = platform.processor() or platform.machine()
+    return f"{model} | {flags} | numba {numba.__version__}"
+
+
+def _cache_file():
+    import os
+    from pathlib import Path
+
+    root = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(root) / "flowviz" / "double_kernel.json"
+
+
+def measure_double_kernels(n_targets: int = 256, n_sources: int = 4096,
+                           repeat: int = 9) -> dict[str, float]:
+    """Thread CPU seconds of one serial Stokeslet sum (n_targets x n_sources) by each kernel.
+
+    Best of ``repeat`` interleaved runs, after a first call that compiles (or loads)
+    the loops; thread CPU time, so that other processes on the machine matter less.
+
+    Returns
+    -------
+    dict
+        {kernel name: seconds} for the names of DOUBLE_KERNELS.
+    """
+    import time
+
+    rng = np.random.default_rng(0)
+    t, _, _, s64, _ = _prepare(rng.random((n_targets, 3)), rng.random((n_sources, 3)),
+                               rng.standard_normal((n_sources, 3)), "double", False)
+    out = np.empty((n_targets, 3))
+    loops = {name: _LOOPS[False][("sum", name)] for name in DOUBLE_KERNELS}
+    seconds = dict.fromkeys(DOUBLE_KERNELS, np.inf)
+    for loop in loops.values():
+        loop(t, s64, out)
+    for _ in range(repeat):
+        for name, loop in loops.items():
+            start = time.thread_time()
+            loop(t, s64, out)
+            seconds[name] = min(seconds[name], time.thread_time() - start)
+    return seconds
+
+
+def double_kernel() -> str:
+    """The double-precision kernel of this CPU, one of DOUBLE_KERNELS.
+
+    Chosen once per process: the environment variable FLOWVIZ_DOUBLE_KERNEL if set;
+    else the choice cached for this CPU (model, vector extensions, numba version) in
+    $XDG_CACHE_HOME/flowviz/double_kernel.json (default ~/.cache); else measured
+    (:func:`measure_double_kernels`, about 0.1 s after compilation): the faster,
+    and "estimate" unless "exact" is at least 5 % faster; the measurement is cached.
+    Bit-for-bit results (and an exact resume) need the same kernel: pin it with the
+    environment variable when runs move between machines.
+
+    Raises
+    ------
+    ValueError
+        FLOWVIZ_DOUBLE_KERNEL holds a name that is not in DOUBLE_KERNELS.
+    """
+    if "double" in _chosen:
+        return _chosen["double"]
+    import json
+    import os
+
+    pinned = os.environ.get(KERNEL_ENV)
+    if pinned is not None:
+        checks.choice(KERNEL_ENV, pinned, DOUBLE_KERNELS)
+        _chosen["double"] = pinned
+        return pinned
+    key, path = _cpu_key(), _cache_file()
+    try:
+        cached = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        cached = {}
+    entry = cached.get(key) if isinstance(cached, dict) else None
+    if isinstance(entry, dict) and entry.get("kernel") in DOUBLE_KERNELS:
+        _chosen["double"] = entry["kernel"]
+        return entry["kernel"]
+    seconds = measure_double_kernels()
+    name = "exact" if seconds["exact"] < 0.95 * seconds["estimate"] else "estimate"
+    cached = cached if isinstance(cached, dict) else {}
+    cached[key] = {"kernel": name, "seconds": seconds}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(cached, indent=1), encoding="utf-8")
+        tmp.replace(path)
+    except OSError:
+        pass  # a read-only home: measured again by the next process
+    _chosen["double"] = name
+    return name
+
+
+def _loop(quantity: str, precision: str, parallel: bool):
+    """The compiled loop over targets of ``quantity`` in ``precision``."""
+    return _LOOPS[bool(parallel)][(quantity, double_kernel() if precision == "double"
+                                   else precision)]
 
 
 # --------------------------------------------------------------------------------------
@@ -734,7 +890,7 @@ def stokeslet_sum(
     """
     t, s, t64, s64, scale = _prepare(targets, points, forces, precision, parallel)
     out = np.empty((t.shape[0], 3))
-    loop = _LOOPS[bool(parallel)][("sum", precision)]
+    loop = _loop("sum", precision, parallel)
     if precision == "double":
         loop(t, s, out)
     else:
@@ -775,7 +931,7 @@ def stokeslet_gradient_sum(
     """
     t, s, t64, s64, scale = _prepare(targets, points, forces, precision, parallel)
     out = np.empty((t.shape[0], 3, 3))
-    loop = _LOOPS[bool(parallel)][("gradient", precision)]
+    loop = _loop("gradient", precision, parallel)
     if precision == "double":
         loop(t, s, out)
     else:
@@ -820,7 +976,7 @@ def _segments_sum(quantity, targets, points, forces, offsets, segment, precision
     centre, scale = _frame(x, x_extent, y, y_extent, precision)
     t64 = x if scale == 1.0 and precision == "double" else (x - centre) * scale
     b64, packed = _pack_segments(y, f, off, PAD[precision], centre, scale)
-    loop = _LOOPS[bool(parallel)][("segments " + quantity, precision)]
+    loop = _loop("segments " + quantity, precision, parallel)
     if precision == "double":
         loop(t64, b64, packed, seg, out)
     else:

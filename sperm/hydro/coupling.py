@@ -30,9 +30,13 @@ JUNCTION_LEVELS = 8
 _E_Z = np.array([0.0, 0.0, 1.0])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc", "contract"})
 def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """a @ x, serial (the time step must not start BLAS threads on a shared machine)."""
+    """a @ x, serial (the time step must not start BLAS threads on a shared machine).
+
+    'reassoc' lets LLVM vectorise the row sums (measured 1.9x at 3Nh = 960, 25 GB/s
+    from the matrix; the sums change at round-off, 7e-16 relative).
+    """
     m, n = a.shape
     out = np.zeros(m)
     for i in range(m):
