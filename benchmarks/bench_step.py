@@ -20,8 +20,8 @@ second from flowviz.base.kernels):
 default adaptive steps (docs/model.md §8.6), each after its transient from rest:
 Sp = 4 at mu_a = 5820 (mode 1), Sp = 4 at 11928 (mode 2) and Sp = 8 at 4000. It
 prints seconds, accepted and rejected steps per beat, and the projected wall
-time of a 12 Sp x 15 mu_a x 20-beat map on 2 workers. ``--tol``, ``--dt`` and
-``--scheme`` change those Params fields for the timed cases.
+time of a 12 Sp x 15 mu_a x 20-beat map on 2 workers. ``--tol``, ``--dt``,
+``--scheme`` and ``--lag-interval`` change those Params fields for the cases.
 """
 
 from __future__ import annotations
@@ -50,7 +50,9 @@ def _best(fn, repeat: int) -> float:
 
 
 def bench(nf: int, nh: int, steps: int) -> None:
-    p = Params(Sp=4, mu_a=5820, Nf=nf, Nh=nh, perturbation=0.3)
+    """One step with u^d evaluated (lag_interval = 0) and its parts, against the floor;
+    then the mean step at the default multirate lag (docs/model.md §8.7)."""
+    p = Params(Sp=4, mu_a=5820, Nf=nf, Nh=nh, perturbation=0.3, lag_interval=0.0)
     sim = Simulation(p, progress=False)
     sim.run(50 * p.dt)  # compile and leave the straight state
     sw = sim.swimmer
@@ -75,7 +77,13 @@ def bench(nf: int, nh: int, steps: int) -> None:
         "kinetics (implicit motors)": lambda: sw._motor_rate(n_plus, 1, sol.phi_dot, 1e-3),
     }
     t_step = _best(sim.stepper.step, max(3, steps // 3))
-    print(f"\nNf = {nf}, Nh = {nh}: {1e3 * t_step:.3f} ms per step, {1 / t_step:.0f} steps/s")
+    multirate = Simulation(p.replace(lag_interval=Params(Sp=4, mu_a=0).lag_interval),
+                           progress=False)
+    multirate.run(50 * p.dt)
+    t_multirate = _best(multirate.stepper.step, max(3, steps // 3))
+    print(f"\nNf = {nf}, Nh = {nh}: {1e3 * t_step:.3f} ms per step with u^d, "
+          f"{1e3 * t_multirate:.3f} ms per step at lag_interval = "
+          f"{multirate.params.lag_interval:g} (dt = {p.dt:g})")
     for name, fn in parts.items():
         print(f"  {name:40s} {1e3 * _best(fn, reps):8.3f} ms")
 
@@ -101,7 +109,7 @@ BEAT_CASES = (
     ("Sp = 8", 8.0, 4000.0, 12.0),
 )
 #: the time (tau0) after the transient from which each case's period is measured
-PERIOD_WINDOW = 6.0
+PERIOD_WINDOW = 8.0
 #: the map whose wall time ``--beats`` projects: Sp values x mu_a values x beats per point
 MAP_SHAPE = (12, 15, 20)
 
@@ -154,12 +162,15 @@ def main() -> None:
     parser.add_argument("--tol", type=float, default=None, help="Params.tol of --beats")
     parser.add_argument("--dt", type=float, default=None, help="Params.dt of --beats")
     parser.add_argument("--scheme", default=None, help="Params.scheme of --beats")
+    parser.add_argument("--lag-interval", type=float, default=None,
+                        help="Params.lag_interval of --beats (0: u^d after every step)")
     args = parser.parse_args()
     for nf, nh in zip(args.nf, args.nh, strict=True):
         bench(nf, nh, args.steps)
         if args.beats is not None:
             fields = {k: v for k, v in (("tol", args.tol), ("dt", args.dt),
-                                        ("scheme", args.scheme)) if v is not None}
+                                        ("scheme", args.scheme),
+                                        ("lag_interval", args.lag_interval)) if v is not None}
             bench_beats(nf, nh, args.beats, **fields)
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "diffusion_operator",
     "motor_kinetics",
     "reaction",
+    "reaction_and_slope",
     "reaction_derivatives",
     "sliding",
     "sliding_force",
@@ -58,16 +59,30 @@ def _sign(filament: int) -> float:
     return float(filament)
 
 
+def _detachment(filament: int, delta_dot: np.ndarray, params: Params) -> np.ndarray:
+    """(1 - eta) exp[fbar (1 -/+ zeta dDelta/dt)]: the detachment rate per bound motor."""
+    sign = _sign(filament)
+    return (1.0 - params.eta) * np.exp(params.fbar * (1.0 - sign * params.zeta * delta_dot))
+
+
 def reaction(n: np.ndarray, filament: int, delta_dot: np.ndarray, params: Params) -> np.ndarray:
     """Attachment minus detachment of paper Eq. (16) for one filament.
 
     R_pm(n, dDelta/dt) = eta (1 - n) - (1 - eta) n exp[fbar (1 -/+ zeta dDelta/dt)],
     ``filament`` = +1 for n_plus (upper sign), -1 for n_minus.
     """
-    sign = _sign(filament)
-    eta = params.eta
-    detach = (1.0 - eta) * np.exp(params.fbar * (1.0 - sign * params.zeta * delta_dot))
-    return eta * (1.0 - n) - detach * n
+    return reaction_and_slope(n, filament, delta_dot, params)[0]
+
+
+def reaction_and_slope(
+    n: np.ndarray, filament: int, delta_dot: np.ndarray, params: Params
+) -> tuple[np.ndarray, np.ndarray]:
+    """(R, dR/dn) of :func:`reaction` with one exponential: the linearly implicit motors.
+
+    dR/dn = -eta - (1 - eta) e^{fbar (1 -/+ zeta Ddot)}.
+    """
+    detach = _detachment(filament, delta_dot, params)
+    return params.eta * (1.0 - n) - detach * n, -params.eta - detach
 
 
 def reaction_derivatives(
@@ -79,10 +94,8 @@ def reaction_derivatives(
     dR/dDdot = +/- fbar zeta (1 - eta) n e^{fbar (1 -/+ zeta Ddot)}.
     At the quiescent state the first is -(eta + (1 - eta) e^fbar), the relaxation rate.
     """
-    sign = _sign(filament)
-    eta = params.eta
-    detach = (1.0 - eta) * np.exp(params.fbar * (1.0 - sign * params.zeta * delta_dot))
-    return -eta - detach, sign * params.fbar * params.zeta * detach * n
+    detach = _detachment(filament, delta_dot, params)
+    return -params.eta - detach, _sign(filament) * params.fbar * params.zeta * detach * n
 
 
 @lru_cache(maxsize=32)

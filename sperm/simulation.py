@@ -38,6 +38,9 @@ DISTURBANCE_TOL = 1e-12
 DISTURBANCE_MAXITER = 500
 #: bound fractions outside [-BOUND, 1 + BOUND] mean the run has blown up
 BOUND = 0.5
+#: the flagellum's contact with the head is checked every CONTACT_EVERY steps (and
+#: when a step fails): a node moves by about CONTACT_EVERY dt |v| < 0.01 L in between
+CONTACT_EVERY = 10
 
 
 class SimulationError(RuntimeError):
@@ -361,10 +364,15 @@ class Simulation:
         }
 
     # -- the run loop -----------------------------------------------------------------
-    def _check(self) -> None:
+    def _check(self, contact: bool | None = None) -> None:
+        """SimulationError if the state is not finite, the motor fractions left their
+        bounds, or (every CONTACT_EVERY steps, or if ``contact``) the flagellum entered
+        the head."""
         y, lag = self.stepper.y, self.stepper.lag
         nf = self.params.Nf
         bad = None
+        if contact is None:
+            contact = self.step_count % CONTACT_EVERY == 0
         if not (np.all(np.isfinite(y)) and np.all(np.isfinite(lag))):
             bad = "the state is not finite"
         else:
@@ -372,12 +380,22 @@ class Simulation:
             if n.min() < -BOUND or n.max() > 1.0 + BOUND:
                 bad = f"bound motor fractions left [{-BOUND}, {1 + BOUND}] (min {n.min():.3g}, " \
                       f"max {n.max():.3g})"
-            elif self.swimmer.nonlocal_ and (inside := self.swimmer.head_contact(y)).size:
-                s = self.swimmer.s[inside]
-                bad = (f"the flagellum entered the head ({inside.size} nodes, s = {s.min():.3g}.."
-                       f"{s.max():.3g}); the model has no contact forces")
+            elif contact:
+                bad = self._contact()
         if bad is not None:
             raise SimulationError(self._blowup_message(bad))
+
+    def _contact(self) -> str | None:
+        """What is wrong if the flagellum is inside the head at the newest state, else None."""
+        y = self.stepper.y
+        if not (self.swimmer.nonlocal_ and np.all(np.isfinite(y))):
+            return None
+        inside = self.swimmer.head_contact(y)
+        if not inside.size:
+            return None
+        s = self.swimmer.s[inside]
+        return (f"the flagellum entered the head ({inside.size} nodes, s = {s.min():.3g}.."
+                f"{s.max():.3g}); the model has no contact forces")
 
     def _blowup_message(self, what: str) -> str:
         saved = self._last_saved
@@ -462,7 +480,7 @@ class Simulation:
             h = st.advance(remaining / n_left)
         except (FloatingPointError, ValueError, np.linalg.LinAlgError, StepSizeError) as err:
             self.step_count += 1
-            raise SimulationError(self._blowup_message(str(err))) from err
+            raise SimulationError(self._blowup_message(self._contact() or str(err))) from err
         self.step_count += 1
         powers = np.array(self.swimmer.last_powers)
         self._work[:2] += 0.5 * h * (self._work[2:] + powers)  # trapezoid over the step

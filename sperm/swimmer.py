@@ -26,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack, solve_banded
+from scipy.linalg import lapack
 
 from flowviz.quadrature import triangle_geometry
 from sperm import dynein, flagellum
@@ -172,7 +172,11 @@ class Swimmer:
         self._d1 = flagellum.first_derivative(nf)
         self._d2 = flagellum.second_derivative(nf)
         self._d1_dense = self._d1.to_dense()
-        self._diffusion = dynein.diffusion_operator(nf)
+        # the no-flux Laplacian's three bands: row i has sub[i-1] n_{i-1} + diag[i] n_i
+        # + sup[i] n_{i+1} (sperm.dynein.diffusion_operator)
+        lap = dynein.diffusion_operator(nf).weights
+        hw = flagellum.HALF_WIDTH
+        self._diffusion = (lap[1:, hw - 1].copy(), lap[:, hw].copy(), lap[:-1, hw + 1].copy())
         self.energy_weight = energy_weight(nf)
         #: the flagellum-to-head line rule of A_hf (sperm.hydro.coupling, docs §7.3)
         self.junction_rule = JunctionRule(self.w)
@@ -540,16 +544,25 @@ class Swimmer:
         return p_a, p_d
 
     def _motor_rate(self, n_expl, filament, delta_dot, h):
-        """dn/dt with n_new = n_expl + h dn/dt in the (linear) reaction and diffusion."""
-        react = dynein.reaction(n_expl, filament, delta_dot, self.params)
-        dr_dn, _ = dynein.reaction_derivatives(n_expl, filament, delta_dot, self.params)
+        """dn/dt with n_new = n_expl + h dn/dt in the (linear) reaction and diffusion:
+
+        (1 - h dR/dn - h D L) dn/dt = R(n_expl) + D L n_expl, L the no-flux Laplacian,
+        a tridiagonal system (LAPACK dgtsv).
+        """
+        react, dr_dn = dynein.reaction_and_slope(n_expl, filament, delta_dot, self.params)
         D = self.params.D
         if D == 0.0:
             return react / (1.0 - h * dr_dn)
-        lap = self._diffusion
-        rhs = react + D * lap(n_expl)
-        op = (flagellum.Stencil.diagonal(1.0 - h * dr_dn) - lap.scaled(h * D)).to_banded()
-        return solve_banded(op[:2], op[2], rhs, check_finite=False)
+        sub, diag, sup = self._diffusion
+        rhs = react + D * diag * n_expl
+        rhs[1:] += D * sub * n_expl[:-1]
+        rhs[:-1] += D * sup * n_expl[1:]
+        hd = h * D
+        _, _, _, ndot, info = lapack.dgtsv(-hd * sub, 1.0 - h * dr_dn - hd * diag, -hd * sup,
+                                           rhs, overwrite_b=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"the motor update is singular (dgtsv info = {info})")
+        return ndot
 
     # -- diagnostics -----------------------------------------------------------------
     def record(self, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:

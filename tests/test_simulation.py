@@ -242,8 +242,8 @@ def test_flagellum_entering_the_head_stops_the_run_with_a_diagnosis():
     than a full circle (phi = 2.04 pi s) comes back behind its junction along the
     head's axis, so its distal nodes lie inside the spheroid; one bent into 0.8 of a
     circle does not. The model has no contact forces: the guard (Swimmer.head_contact,
-    checked after every step) stops the run with a SimulationError that names the
-    nodes and what was saved."""
+    checked every CONTACT_EVERY steps and when a step fails) stops the run with a
+    SimulationError that names the nodes and what was saved."""
     p = Params(Sp=4, mu_a=0.0, Nf=41, Nh=80, dt=1e-3, save_every=1)
     s = np.linspace(0.0, 1.0, p.Nf)
     n0 = np.full(p.Nf, p.n0)
@@ -262,4 +262,4 @@ def test_flagellum_entering_the_head_stops_the_run_with_a_diagnosis():
     sim.stepper.history[-1] = (contact, sim.stepper.lag)  # the step that went inside
     with pytest.raises(SimulationError, match=r"entered the head \(\d+ nodes, s = 0\.[89].*"
                                               r"no contact forces; nothing was saved"):
-        sim._check()
+        sim._check(contact=True)
