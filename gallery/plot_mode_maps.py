@@ -32,6 +32,7 @@ import xarray as xr
 from _common import setup
 
 from sperm import Params
+from sperm.analysis.beat import mode_from_concavity
 from sperm.analysis.stability import thresholds
 
 run = setup(__doc__)
@@ -55,7 +56,10 @@ article = {curve: np.array([(float(x), float(y)) for panel, c, x, y in rows
 fig, axes = plt.subplots(1, 5, figsize=(24, 4.4), layout="constrained")
 ax = axes[0]
 mu, sp = np.meshgrid(summary.mu_a.values, summary.Sp.values)
-mode = summary["mode"].values
+# the mode by the analysis' present rule, from the stored concavity and head rotation
+mode = np.vectorize(mode_from_concavity)(summary["concavity"].values,
+                                         summary["concavity_stderr"].values,
+                                         summary["head_rotation"].values)
 failed = (summary["status"] == "failed").values
 beating = np.asarray(summary["oscillating"].values, dtype=bool) & ~failed
 styles = {1.0: ("o", "tab:blue", "mode 1"), 2.0: ("s", "tab:red", "mode 2")}

@@ -165,6 +165,9 @@ def test_mode_from_concavity_thresholds():
     assert math.isnan(mode_from_concavity(1e-4))
     assert math.isnan(mode_from_concavity(0.01, stderr=0.005))
     assert math.isnan(mode_from_concavity(math.nan))
+    # a head turning by more than half a turn per beat draws no crescent
+    assert mode_from_concavity(0.1, head_rotation=3.0) == 2.0
+    assert math.isnan(mode_from_concavity(0.1, head_rotation=3.5))
 
 
 def test_tracked_points_of_a_rotating_head_and_their_concavity():

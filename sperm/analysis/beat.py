@@ -22,6 +22,7 @@ import numpy as np
 __all__ = [
     "CONCAVITY_TOL",
     "STANDING_WAVE_NUMBER",
+    "MODE_ROTATION_MAX",
     "TRACKED_POINTS",
     "HeadPath",
     "Wave",
@@ -32,6 +33,10 @@ __all__ = [
 
 #: |concavity| below this (relative bulge of the half-beat arcs) leaves the mode undefined
 CONCAVITY_TOL = 1e-3
+#: a head that turns by more than this within a beat (rad) leaves the mode undefined:
+#: its path is no crescent (docs/model.md §10.5; the cells at Sp >= 8 and high mu_a of
+#: the stored maps, which turn by 3.5-3.9 rad and hardly swim)
+MODE_ROTATION_MAX = math.pi
 #: points of the head whose path the analyses follow: the junction x(s = 0) (the
 #: published article's "head trajectory", and the default), the centre of the
 #: spheroid, and its nose (the pole opposite the junction)
@@ -110,7 +115,8 @@ def _interp(t: np.ndarray, y: np.ndarray, ti: float) -> np.ndarray:
     )
 
 
-def mode_from_concavity(concavity: float, stderr: float = math.nan) -> float:
+def mode_from_concavity(concavity: float, stderr: float = math.nan,
+                        head_rotation: float = math.nan) -> float:
     """Swimming mode from the concavity of the junction's path (docs/model.md §10.5).
 
     The published article's Fig. 4a: the head path of mode 1 (Sp = 4,
@@ -118,11 +124,16 @@ def mode_from_concavity(concavity: float, stderr: float = math.nan) -> float:
     of mode 2 (mu_a = 11928) bulging forward (concavity > 0), the path being
     that of the head-flagellum junction x(s = 0) (``TRACKED_POINTS[0]``; the
     sign is calibrated for that point only). The mode is NaN if |concavity| <
-    CONCAVITY_TOL or, when ``stderr`` is given, |concavity| < 3 stderr.
+    CONCAVITY_TOL, when ``stderr`` is given if |concavity| < 3 stderr, and when
+    ``head_rotation`` (the range of the head angle over a beat) is given if it
+    exceeds MODE_ROTATION_MAX: a head turning by more than half a turn per beat
+    traces no crescent.
     """
     if not math.isfinite(concavity) or abs(concavity) < CONCAVITY_TOL:
         return math.nan
     if math.isfinite(stderr) and abs(concavity) < 3.0 * stderr:
+        return math.nan
+    if math.isfinite(head_rotation) and head_rotation > MODE_ROTATION_MAX:
         return math.nan
     return 1.0 if concavity < 0 else 2.0
 
@@ -242,6 +253,7 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
         if angle is not None:
             theta = _window_samples(t, angle, a, b)[1]
             turns.append(float(theta.max() - theta.min()))
+    rotation = float(np.mean(turns)) if turns else math.nan
     concavity = stderr = math.nan
     if swims:
         tt, seg = _window_samples(t, xy, edges[0], edges[-1])
@@ -260,8 +272,8 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
         direction=e_par,
         concavity=concavity,
         concavity_stderr=stderr,
-        mode=mode_from_concavity(concavity, stderr),
-        head_rotation=float(np.mean(turns)) if turns else math.nan,
+        mode=mode_from_concavity(concavity, stderr, rotation),
+        head_rotation=rotation,
     )
 
 
