@@ -34,8 +34,7 @@ import xarray as xr
 import flowviz
 from flowviz.grids import rotation_z, run_extent
 from flowviz.kernels import stokeslet_sum
-from flowviz.quadrature import HEAD_RULE, element_quadrature
-from flowviz.sources import InstantFlow, instant
+from flowviz.sources import InstantFlow, body_layer, instant
 
 
 def swimmer_like_run(n_frames: int, nf: int = 101, nh: int = 320) -> xr.Dataset:
@@ -78,7 +77,8 @@ def swimmer_like_run(n_frames: int, nf: int = 101, nh: int = 320) -> xr.Dataset:
             "head_triangles": (("element", "corner"), head.triangles),
         },
         coords={"time": t, "s": s},
-        attrs={"Sp": 4.0, "xi_perp": 0.3, "head_rule": HEAD_RULE},
+        attrs={"Sp": 4.0, "xi_perp": 0.3, "head_rule": head.head_rule,
+               "head_semi_axes": list(head.semi_axes)},
     )
 
 
@@ -111,7 +111,9 @@ def main() -> None:
                       -1).reshape(-1, 3)
     inst = instant(ds, 0)
     flow = InstantFlow(inst)
-    q_pts, q_w = element_quadrature(inst.head_vertices, inst.head_triangles, inst.head_rule)
+    layer = body_layer(inst)  # the head's element rule (curved elements), lab frame
+    q_pts = inst.head_center + layer.points @ rotation_z(inst.head_angle).T
+    q_w = layer.weights
     q = q_w.size // inst.head_triangles.shape[0]
     src = np.concatenate([inst.x, q_pts])
     frc = np.concatenate([inst.f_flagellum * inst.s_weight[:, None],

@@ -61,6 +61,7 @@ import xarray as xr
 from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
 from flowviz.io import FLOW_ATTRS, FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.quadrature import element_quadrature
+from flowviz.sources import head_semi_axes
 
 __all__ = [
     "MULTIPOLE_ATTRS",
@@ -152,18 +153,27 @@ def dipole_velocity(D, points, prefactor: float = 1.0) -> np.ndarray:
     return prefactor * (3.0 * x * (xdx / r**5)[:, None] + 2.0 * (x @ p["D_A"].T) / r[:, None] ** 3)
 
 
-def _head_geometry(vertices: np.ndarray, triangles: np.ndarray, rule: str):
+def _head_geometry(vertices: np.ndarray, triangles: np.ndarray, rule: str, semi_axes=None):
     """Per-element area, first and second moments (body frame) of the head rule, and the
-    closed mesh's volume and centroid (signed tetrahedra from the origin)."""
+    head's volume and centroid: of the closed flat mesh (signed tetrahedra from the
+    origin), or with ``semi_axes`` (curved elements, flowviz.sources.head_semi_axes) by
+    the divergence theorem with the curved rule, V = int y.n dS / 3 and
+    V c_a = int y_a^2 n_a dS / 2 (n the ellipsoid's normal)."""
     if triangles.shape[0] == 0:
         return np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), 0.0, np.zeros(3)
-    points, weights = element_quadrature(vertices, triangles, rule)
+    points, weights = element_quadrature(vertices, triangles, rule, semi_axes)
     nh = triangles.shape[0]
     p = points.reshape(nh, -1, 3)
     w = weights.reshape(nh, -1)
     area = w.sum(axis=1)
     m1 = np.einsum("eq,eqa->ea", w, p)
     m2 = np.einsum("eq,eqa,eqb->eab", w, p, p)
+    if semi_axes is not None:
+        grad = points / np.asarray(semi_axes, dtype=float) ** 2
+        normal = grad / np.linalg.norm(grad, axis=1)[:, None]
+        volume = float(weights @ np.einsum("qa,qa->q", points, normal)) / 3.0
+        centroid = (weights @ (points**2 * normal)) / 2.0 / volume
+        return area, m1, m2, volume, centroid
     a, b, c = (vertices[triangles[:, n]] for n in range(3))
     tet = np.einsum("ea,ea->e", a, np.cross(b, c)) / 6.0
     volume = float(tet.sum())
@@ -254,7 +264,7 @@ def lab_moments(ds, index=None) -> dict[str, np.ndarray]:
     w_s = np.asarray(ds["s_weight"].values, dtype=float)
     head = _head_geometry(np.asarray(ds["head_vertices"].values, dtype=float).reshape(-1, 3),
                           np.asarray(ds["head_triangles"].values).astype(np.int64).reshape(-1, 3),
-                          str(ds.attrs["head_rule"]))
+                          str(ds.attrs["head_rule"]), head_semi_axes(ds.attrs))
     chunks = [_moments_chunk(ds.isel(time=idx[k : k + _CHUNK]), w_s, math.pi * epsilon**2, head)
               for k in range(0, idx.size, _CHUNK)]
     xc, force, D, K = (np.concatenate(a) for a in zip(*chunks, strict=True))

@@ -54,6 +54,8 @@ from flowviz.kernels import (
 )
 
 __all__ = [
+    "CURVED_HEAD_RULE",
+    "CURVED_SUFFIX",
     "HEAD_RULE",
     "MID_RULE",
     "NEAR_FACTOR",
@@ -62,6 +64,7 @@ __all__ = [
     "RULE_DEGREES",
     "SingleLayer",
     "element_quadrature",
+    "head_rule_parts",
     "single_layer",
     "single_layer_matrix",
     "target_rule",
@@ -128,8 +131,15 @@ _RULES = {
 #: polynomial degree integrated exactly by each rule
 RULE_DEGREES = {"centroid": 1, "strang3": 2, "dunavant6": 4, "radon7": 5, "dunavant16": 8}
 
-#: the rule used on head elements (regular integrands); written to run files as `head_rule`
+#: the rule used on head elements (regular integrands)
 HEAD_RULE = "radon7"
+#: a head rule ending in CURVED_SUFFIX is used on elements curved onto the head's spheroid
+#: (head_rule_parts); the swimmer's run files have head_rule = HEAD_RULE + CURVED_SUFFIX
+CURVED_SUFFIX = "/spheroid"
+#: the head rule of the swimmer's curved elements, written to run files as `head_rule`
+CURVED_HEAD_RULE = HEAD_RULE + CURVED_SUFFIX
+#: the axes argument of the numba kernels for flat elements
+_FLAT = np.zeros(3)
 
 #: a target at D < NEAR_FACTOR h from an element's centroid (h its longest edge) gets
 #: MID_RULE on that element, and `target_rule` if D < POLAR_FACTOR h
@@ -145,6 +155,8 @@ PANEL = 2.0
 
 #: a target closer to an element's plane than this fraction of its edge is on the plane
 _ON_PLANE = 1e-10
+#: curved elements: a polar-sinh centre within _SNAP d of a corner is moved onto it
+_SNAP = 0.2
 
 #: a target within ON_SURFACE * (shortest edge) of a regular quadrature point is on the
 #: surface for SingleLayer.evaluate: its near elements' regular rules are left out of
@@ -200,19 +212,111 @@ def triangle_geometry(vertices, triangles) -> dict[str, np.ndarray]:
     }
 
 
-def element_quadrature(vertices, triangles, rule: str = HEAD_RULE) -> tuple[np.ndarray, np.ndarray]:
+def element_quadrature(vertices, triangles, rule: str = HEAD_RULE,
+                       semi_axes=None) -> tuple[np.ndarray, np.ndarray]:
     """Quadrature points (Nh q, 3) and weights (Nh q,) = area * w_q of every element.
 
     Element e owns rows e q .. e q + q - 1, so that for piecewise-constant
     tractions f (Nh, 3) the regular single layer is
     ``stokeslet_sum(x, points, np.repeat(f, q, axis=0) * weights[:, None])``.
+
+    ``rule`` is a triangle_rule name or a run file's head_rule (head_rule_parts).
+    With ``semi_axes`` (a1, a2, a3) the elements are curved: each flat triangle's
+    radial projection onto the ellipsoid sum_i (x_i/a_i)^2 = 1 (docs/model.md
+    §3.3, Eq. (3.3c)); the points are the projections y = P(p) of the flat rule's
+    points p and the weights carry the area ratio J(p) of Eq. (3.3d). Without
+    them (default) the elements are the flat triangles.
     """
+    rule, curved = head_rule_parts(rule)
+    if curved and semi_axes is None:
+        raise ValueError(f"rule = {rule + CURVED_SUFFIX!r} needs the ellipsoid's semi_axes")
     bary, w = triangle_rule(rule)
     v, t = _check_mesh(vertices, triangles)
     areas = triangle_geometry(v, t)["areas"]
     points = np.matmul(bary, v[t]).reshape(-1, 3)
     weights = (areas[:, None] * w[None, :]).reshape(-1)
+    if semi_axes is not None:
+        axes = _check_axes(semi_axes)
+        normals = np.repeat(triangle_geometry(v, t)["normals"], bary.shape[0], axis=0)
+        _map_to_ellipsoid(points, weights, normals, axes)
     return points, weights
+
+
+def head_rule_parts(name: str) -> tuple[str, bool]:
+    """(triangle rule name, curved) of a head rule: "radon7" (flat elements) or
+    "radon7" + CURVED_SUFFIX (elements curved onto the head's spheroid, the run
+    file's head_rule since issue 14; docs/model.md §3.3)."""
+    if not isinstance(name, str):
+        raise ValueError(f"rule must be a string, got {name!r}")
+    curved = name.endswith(CURVED_SUFFIX)
+    base = name[: -len(CURVED_SUFFIX)] if curved else name
+    triangle_rule(base)
+    return base, curved
+
+
+def _check_axes(semi_axes) -> np.ndarray:
+    axes = np.asarray(semi_axes, dtype=np.float64)
+    if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
+        raise ValueError(f"semi_axes must be three positive finite numbers, got {semi_axes!r}")
+    return axes
+
+
+# -- curved elements: the radial projection onto an ellipsoid -----------------------
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _project_point(p0, p1, p2, n0, n1, n2, axes):
+    """y = P(p) = p / lambda(p), lambda = |p|_M = sqrt(sum_i (p_i/a_i)^2), and the area
+    ratio J(p) = |n . p| |M p| / lambda^4 of the radial projection of the flat plane
+    with unit normal n onto the ellipsoid (M = diag(a_i^-2); docs/model.md Eq. (3.3d))."""
+    m0 = p0 / (axes[0] * axes[0])
+    m1 = p1 / (axes[1] * axes[1])
+    m2 = p2 / (axes[2] * axes[2])
+    lam2 = p0 * m0 + p1 * m1 + p2 * m2
+    lam = np.sqrt(lam2)
+    jac = abs(n0 * p0 + n1 * p1 + n2 * p2) * np.sqrt(m0 * m0 + m1 * m1 + m2 * m2) / (lam2 * lam2)
+    return p0 / lam, p1 / lam, p2 / lam, jac
+
+
+@njit(cache=True, error_model="numpy")
+def _map_to_ellipsoid(points, weights, normals, axes):
+    """In place: points p -> P(p), weights w -> w J(p) (normals: the flat plane of each point)."""
+    for k in range(points.shape[0]):
+        y0, y1, y2, jac = _project_point(points[k, 0], points[k, 1], points[k, 2],
+                                         normals[k, 0], normals[k, 1], normals[k, 2], axes)
+        points[k, 0] = y0
+        points[k, 1] = y1
+        points[k, 2] = y2
+        weights[k] *= jac
+
+
+@njit(cache=True, error_model="numpy")
+def _closest_on_ellipsoid(x, axes):
+    """The point y* of the ellipsoid nearest to x (near the surface): y_i = x_i a_i^2 /
+    (a_i^2 + t) with sum_i (y_i/a_i)^2 = 1, Newton in t from t = 0 (monotone for this
+    convex decreasing equation; kept above -min a_i^2)."""
+    t = 0.0
+    floor = -min(axes[0], min(axes[1], axes[2])) ** 2
+    for _ in range(50):
+        g = -1.0
+        dg = 0.0
+        for i in range(3):
+            a2 = axes[i] * axes[i]
+            q = x[i] * axes[i] / (a2 + t)
+            g += q * q
+            dg -= 2.0 * q * q / (a2 + t)
+        if dg == 0.0:
+            break
+        step = g / dg
+        t_new = t - step
+        if t_new <= floor:
+            t_new = 0.5 * (t + floor)
+        if abs(t_new - t) <= 1e-15 * (abs(t) + abs(floor)):
+            t = t_new
+            break
+        t = t_new
+    return (x[0] * axes[0] ** 2 / (axes[0] ** 2 + t), x[1] * axes[1] ** 2 / (axes[1] ** 2 + t),
+            x[2] * axes[2] ** 2 / (axes[2] ** 2 + t))
 
 
 # -- the polar-sinh (near-)singular rule ------------------------------------------
@@ -220,14 +324,24 @@ def element_quadrature(vertices, triangles, rule: str = HEAD_RULE) -> tuple[np.n
 
 @njit(cache=True, error_model="numpy")
 def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel, pts, wts, k,
-                      fill):
+                      fill, axes):
     """Polar-sinh rule of triangle (a, b, c) for target x (module docstring).
 
     Writes points and weights into pts[k:], wts[k:] if ``fill``, and returns the
     index after the last point (so a call with fill=False counts the points).
     Gauss-Legendre nodes and weights are given on [-1, 1]; the s and t ranges are
     cut into equal panels no longer than ``panel``, each with all the nodes.
+
+    Curved element (axes[0] > 0: the triangle's radial projection onto the
+    ellipsoid of semi-axes ``axes``, docs/model.md §3.5): the rule is built in the
+    flat triangle as parameter plane around p = the plane's point on the ray
+    through y*, the ellipsoid's point nearest to x, with d = |x - y*| and the
+    radial scale d / |DP w| (DP the projection's differential at p); on the
+    surface (d = 0) the radial integrand u G(x - P(p + u w)) J is smooth but no
+    longer constant and gets the t nodes on u in [0, 1]. Every point p is then
+    mapped to P(p) and its weight multiplied by J(p) (Eq. (3.3d)).
     """
+    curved = axes[0] > 0.0
     n0 = (b[1] - a[1]) * (c[2] - a[2]) - (b[2] - a[2]) * (c[1] - a[1])
     n1 = (b[2] - a[2]) * (c[0] - a[0]) - (b[0] - a[0]) * (c[2] - a[2])
     n2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
@@ -241,14 +355,42 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
         vb = b if side == 0 else (c if side == 1 else a)
         scale = max(scale, np.sqrt((vb[0] - va[0]) ** 2 + (vb[1] - va[1]) ** 2
                                    + (vb[2] - va[2]) ** 2))
-    height = (x[0] - a[0]) * n0 + (x[1] - a[1]) * n1 + (x[2] - a[2]) * n2
-    p0 = x[0] - height * n0
-    p1 = x[1] - height * n1
-    p2 = x[2] - height * n2
-    d = abs(height)
+    y0 = y1 = y2 = 0.0
+    my0 = my1 = my2 = 0.0
+    lam = 1.0
+    if curved:
+        y0, y1, y2 = _closest_on_ellipsoid(x, axes)
+        d = np.sqrt((x[0] - y0) ** 2 + (x[1] - y1) ** 2 + (x[2] - y2) ** 2)
+        # p = lam y on the plane n . (p - a) = 0; lam = lambda(p) since y is on the ellipsoid
+        lam = (n0 * a[0] + n1 * a[1] + n2 * a[2]) / (n0 * y0 + n1 * y1 + n2 * y2)
+        p0 = lam * y0
+        p1 = lam * y1
+        p2 = lam * y2
+        # a centre within _SNAP d of a corner moves onto it: the two sub-triangles at
+        # that corner vanish instead of being slivers needing many angular panels (the
+        # flagellum's points beyond the junction pole); the radial rule still resolves
+        # the peak, of width d
+        for corner in range(3):
+            vc = a if corner == 0 else (b if corner == 1 else c)
+            gap = np.sqrt((p0 - vc[0]) ** 2 + (p1 - vc[1]) ** 2 + (p2 - vc[2]) ** 2)
+            if 0.0 < gap < _SNAP * d:
+                p0, p1, p2 = vc[0], vc[1], vc[2]
+                lam = np.sqrt((p0 / axes[0]) ** 2 + (p1 / axes[1]) ** 2 + (p2 / axes[2]) ** 2)
+                y0, y1, y2 = p0 / lam, p1 / lam, p2 / lam
+                break
+        my0 = y0 / (axes[0] * axes[0])
+        my1 = y1 / (axes[1] * axes[1])
+        my2 = y2 / (axes[2] * axes[2])
+    else:
+        height = (x[0] - a[0]) * n0 + (x[1] - a[1]) * n1 + (x[2] - a[2]) * n2
+        p0 = x[0] - height * n0
+        p1 = x[1] - height * n1
+        p2 = x[2] - height * n2
+        d = abs(height)
     on_plane = d < _ON_PLANE * scale
     n_ang = s_nodes.shape[0]
     n_rad = t_nodes.shape[0]
+    first = k
     for side in range(3):
         va = a if side == 0 else (b if side == 1 else c)
         vb = b if side == 0 else (c if side == 1 else a)
@@ -280,7 +422,7 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
                 w0 = q0 + v * e0
                 w1 = q1 + v * e1
                 w2 = q2 + v * e2
-                if on_plane:
+                if on_plane and not curved:
                     # u G(x - p - u w) is constant in u: one node, u = 1/2, weight 1
                     if fill:
                         pts[k, 0] = p0 + 0.5 * w0
@@ -289,7 +431,26 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
                         wts[k] = signed * 0.5 * dv
                     k += 1
                     continue
-                ratio = d / np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+                if on_plane:
+                    # curved, on the surface: u G(x - P(p + u w)) J smooth in u on [0, 1]
+                    for j in range(n_rad):
+                        if fill:
+                            u = 0.5 * (t_nodes[j] + 1.0)
+                            pts[k, 0] = p0 + u * w0
+                            pts[k, 1] = p1 + u * w1
+                            pts[k, 2] = p2 + u * w2
+                            wts[k] = signed * u * 0.5 * t_weights[j] * dv
+                        k += 1
+                    continue
+                if curved:
+                    # |DP w| = |w - y (M y . w)| / lam: the radial scale on the ellipsoid
+                    dot = my0 * w0 + my1 * w1 + my2 * w2
+                    g0 = w0 - y0 * dot
+                    g1 = w1 - y1 * dot
+                    g2 = w2 - y2 * dot
+                    ratio = d * lam / np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+                else:
+                    ratio = d / np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
                 t_max = np.arcsinh(1.0 / ratio)
                 n_tp = max(1, int(np.ceil(t_max / panel)))
                 width_t = t_max / n_tp
@@ -306,12 +467,19 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
                             pts[k, 2] = p2 + u * w2
                             wts[k] = signed * du_u * t_weights[j] * dv
                         k += 1
+    if curved and fill:
+        for r in range(first, k):
+            z0, z1, z2, jac = _project_point(pts[r, 0], pts[r, 1], pts[r, 2], n0, n1, n2, axes)
+            pts[r, 0] = z0
+            pts[r, 1] = z1
+            pts[r, 2] = z2
+            wts[r] *= jac
     return k
 
 
 @njit(cache=True, error_model="numpy")
 def _pair_rules(targets, corners, pair_target, pair_element, s_nodes, s_weights, t_nodes,
-                t_weights, panel, offsets, pts, wts, fill):
+                t_weights, panel, offsets, pts, wts, fill, axes):
     """Polar-sinh rules of (target, element) pairs, counts into offsets[1:] or points: with
     fill=False, offsets[m + 1] receives the size of pair m's rule; with fill=True, pair
     m's points and weights go to pts, wts[offsets[m]:offsets[m + 1]]."""
@@ -320,7 +488,7 @@ def _pair_rules(targets, corners, pair_target, pair_element, s_nodes, s_weights,
         start = offsets[m] if fill else 0
         end = _target_rule_core(
             targets[pair_target[m]], corners[e, 0], corners[e, 1], corners[e, 2],
-            s_nodes, s_weights, t_nodes, t_weights, panel, pts, wts, start, fill,
+            s_nodes, s_weights, t_nodes, t_weights, panel, pts, wts, start, fill, axes,
         )
         if not fill:
             offsets[m + 1] = end
@@ -333,7 +501,7 @@ def _gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
     return nodes.astype(np.float64), weights.astype(np.float64)
 
 
-def _rules(targets, corners, pair_target, pair_element, n_angular, n_radial):
+def _rules(targets, corners, pair_target, pair_element, n_angular, n_radial, axes=None):
     """Flat points (K, 3), weights (K,) and offsets (P + 1,) of the pairs' rules (for the
     dense matrix and target_rule; SingleLayer.evaluate makes them target by target)."""
     s_nodes, s_weights = _gauss(n_angular)
@@ -342,11 +510,12 @@ def _rules(targets, corners, pair_target, pair_element, n_angular, n_radial):
     dummy_p, dummy_w = np.empty((0, 3)), np.empty(0)
     args = (targets, corners, pair_target, pair_element, s_nodes, s_weights, t_nodes, t_weights,
             PANEL)
-    _pair_rules(*args, offsets, dummy_p, dummy_w, False)
+    axes = _FLAT if axes is None else axes
+    _pair_rules(*args, offsets, dummy_p, dummy_w, False, axes)
     offsets = np.cumsum(offsets)
     pts = np.empty((offsets[-1], 3))
     wts = np.empty(offsets[-1])
-    _pair_rules(*args, offsets, pts, wts, True)
+    _pair_rules(*args, offsets, pts, wts, True, axes)
     return pts, wts, offsets
 
 
@@ -355,7 +524,8 @@ def _check_orders(n_angular: int, n_radial: int) -> None:
     checks.integer("n_radial", n_radial, 1)
 
 
-def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_RADIAL):
+def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_RADIAL,
+                semi_axes=None):
     """Quadrature points (K, 3) and weights (K,) on one flat triangle, adapted to a target.
 
     The polar-sinh rule of the module docstring: for any x (on the triangle, at a
@@ -370,15 +540,19 @@ def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_R
     target : (3,) array, the point x
     corners : (3, 3) array, the triangle's vertices (rows)
     n_angular, n_radial : int >= 1
+    semi_axes : None (flat triangle, default) or the ellipsoid's (a1, a2, a3): the
+        rule of the curved element, the triangle's radial projection onto it
+        (element_quadrature), whose corners must lie on the ellipsoid
     """
     _check_orders(n_angular, n_radial)
+    axes = None if semi_axes is None else _check_axes(semi_axes)
     x = check_points("target", np.reshape(np.asarray(target, dtype=np.float64), (1, 3)))
     tri = check_points("corners", corners)
     if tri.shape[0] != 3:
         raise ValueError(f"corners must have shape (3, 3), got {tri.shape}")
     triangle_geometry(tri, np.array([[0, 1, 2]]))
     zero = np.zeros(1, np.int64)
-    pts, wts, _ = _rules(x, tri[None], zero, zero, n_angular, n_radial)
+    pts, wts, _ = _rules(x, tri[None], zero, zero, n_angular, n_radial, axes)
     return pts, wts
 
 
@@ -464,7 +638,7 @@ PARALLEL_MIN_TARGETS = 4096
 @njit(cache=True, error_model="numpy")
 def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners,
                     regular_points, regular_weights, mid_points, mid_weights, s_nodes, s_weights,
-                    t_nodes, t_weights, centre, scale, pad):
+                    t_nodes, t_weights, centre, scale, pad, axes):
     """The near-pair correction sources of target x[i] (its pairs lo:hi) for
     SingleLayer.evaluate, as one (6, n') array in the layout of flowviz.kernels
     (rows y_x, y_y, y_z, f_x, f_y, f_z; coordinates (y - centre) scale; n' the
@@ -490,7 +664,7 @@ def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners
         if polar[m]:
             n = _target_rule_core(xi, corners[e, 0], corners[e, 1], corners[e, 2], s_nodes,
                                   s_weights, t_nodes, t_weights, PANEL, no_points, no_weights,
-                                  n, False)
+                                  n, False, axes)
         else:
             n += q_mid
         if not surface:
@@ -509,7 +683,8 @@ def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners
             continue
         if polar[m]:
             k = _target_rule_core(xi, corners[e, 0], corners[e, 1], corners[e, 2], s_nodes,
-                                  s_weights, t_nodes, t_weights, PANEL, points, weights, k, True)
+                                  s_weights, t_nodes, t_weights, PANEL, points, weights, k, True,
+                                  axes)
         else:
             for r in range(e * q_mid, (e + 1) * q_mid):
                 for a in range(3):
@@ -552,14 +727,15 @@ def _correction_loop(target_range):
 
     def corrections(single, x, t, targets, starts, pair_element, polar, skip, on_surface, f,
                     corners, regular_points, regular_weights, mid_points, mid_weights, s_nodes,
-                    s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad):
+                    s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad,
+                    axes):
         pad = _PAD_SINGLE if single else _PAD_DOUBLE
         for j in target_range(targets.shape[0]):
             i = targets[j]
             s = _target_sources(i, starts[j], starts[j + 1], x, pair_element, polar, skip,
                                 on_surface[i], f, corners, regular_points, regular_weights,
                                 mid_points, mid_weights, s_nodes, s_weights, t_nodes, t_weights,
-                                centre, scale, pad)
+                                centre, scale, pad, axes)
             block_into(gradient, velocity, grad, j, t[j], s, single)
 
     return njit(cache=True, error_model="numpy", parallel=target_range is prange)(corrections)
@@ -582,14 +758,35 @@ class SingleLayer:
     NEAR_FACTOR h MID_RULE; D < POLAR_FACTOR h the polar-sinh rule `target_rule`,
     which is the singular (Duffy) rule for targets on the element.
 
+    Curved elements (``semi_axes`` given, docs/model.md §3.3): element e is the
+    radial projection of flat triangle e onto the ellipsoid of those semi-axes
+    (whose vertices must lie on it), the traction constant on it; every rule is
+    built on the flat triangle as parameter plane and mapped (element_quadrature,
+    target_rule). The near-pair search still uses the flat centroids and edges.
+
     Parameters
     ----------
     vertices : (Nv, 3) array; triangles : (Nh, 3) integer array
-    rule : name of the regular rule (triangle_rule), default HEAD_RULE
+    rule : name of the regular rule (triangle_rule), default HEAD_RULE; a name
+        ending in CURVED_SUFFIX (a run file's head_rule) needs ``semi_axes``
+    semi_axes : None (flat triangles, default) or the ellipsoid's (a1, a2, a3)
+
+    Attributes
+    ----------
+    centroids, normals, edges : (Nh, 3), (Nh, 3), (Nh,) of the flat triangles
+    areas : (Nh,) element areas (of the curved elements if curved: the sum of
+        the regular rule's weights), the weights of integrals of the traction
+    element_centroids : (Nh, 3) int_e y dS / area_e, the torque arms (the flat
+        centroids if flat)
+    element_normals : (Nh, 3) the unit mean normal int_e n dS / |int_e n dS|
+        (the flat normals if flat)
+    semi_axes : None or the tuple (a1, a2, a3)
     """
 
-    def __init__(self, vertices, triangles, rule: str = HEAD_RULE) -> None:
-        triangle_rule(rule)
+    def __init__(self, vertices, triangles, rule: str = HEAD_RULE, semi_axes=None) -> None:
+        rule, curved = head_rule_parts(rule)
+        if curved and semi_axes is None:
+            raise ValueError(f"rule = {rule + CURVED_SUFFIX!r} needs the ellipsoid's semi_axes")
         self.vertices, self.triangles = _check_mesh(vertices, triangles)
         self.rule = rule
         geometry = triangle_geometry(self.vertices, self.triangles)
@@ -597,14 +794,32 @@ class SingleLayer:
         self.areas = geometry["areas"]
         self.normals = geometry["normals"]
         self.edges = geometry["edges"]
-        self.points, self.weights = element_quadrature(self.vertices, self.triangles, rule)
+        self.semi_axes = None if semi_axes is None else tuple(float(a) for a in
+                                                              _check_axes(semi_axes))
+        self._axes = _FLAT if semi_axes is None else _check_axes(semi_axes)
+        if semi_axes is not None:
+            level = np.sum((self.vertices / self._axes) ** 2, axis=1)
+            if np.abs(level - 1.0).max() > 1e-9:
+                raise ValueError("vertices must lie on the ellipsoid of semi_axes for curved "
+                                 f"elements (|x|_M - 1 up to {np.abs(level - 1).max():.2g})")
+        self.points, self.weights = element_quadrature(self.vertices, self.triangles, rule,
+                                                       self.semi_axes)
         self._mid_points, self._mid_weights = element_quadrature(
-            self.vertices, self.triangles, MID_RULE
+            self.vertices, self.triangles, MID_RULE, self.semi_axes
         )
         self._corners = self.vertices[self.triangles]
         nh = self.n_triangles
         self._q = self.weights.shape[0] // nh
         self._q_mid = self._mid_weights.shape[0] // nh
+        self.element_centroids, self.element_normals = self.centroids, self.normals
+        if semi_axes is not None:
+            w = self.weights.reshape(nh, -1)
+            y = self.points.reshape(nh, -1, 3)
+            self.areas = w.sum(axis=1)
+            self.element_centroids = np.einsum("eq,eqd->ed", w, y) / self.areas[:, None]
+            grad = y / self._axes**2  # the ellipsoid's outward normal direction at y
+            n_mean = np.einsum("eq,eqd->ed", w, grad / np.linalg.norm(grad, axis=2)[..., None])
+            self.element_normals = n_mean / np.linalg.norm(n_mean, axis=1)[:, None]
         # per element (Nh, q_mid + q, 3): MID_RULE points then regular points, and their
         # weights with the regular ones negated (the MID_RULE correction of one element)
         self._mid_correction = (
@@ -643,7 +858,7 @@ class SingleLayer:
         blocks = np.empty((pair_target.shape[0], 3, 3))
         polar = ratio < POLAR_FACTOR
         pt, pe = pair_target[polar], pair_element[polar]
-        pts, wts, offsets = _rules(x, self._corners, pt, pe, N_ANGULAR, N_RADIAL)
+        pts, wts, offsets = _rules(x, self._corners, pt, pe, N_ANGULAR, N_RADIAL, self._axes)
         blocks[polar] = _pair_blocks(x, pt, pts, wts, offsets)
         mid = ~polar
         if np.any(mid):
@@ -787,7 +1002,8 @@ class SingleLayer:
         _CORRECTIONS[parallel](
             precision == "single", x, t, targets, starts, pair_element, polar, skip, on_surface,
             f, self._corners, self.points, self.weights, self._mid_points, self._mid_weights,
-            s_nodes, s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad)
+            s_nodes, s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad,
+            self._axes)
         corr = grad if gradient else velocity
         out[targets] += corr if scale == 1.0 else scale ** (2 if gradient else 1) * corr
 
@@ -812,17 +1028,19 @@ def _pair_blocks(targets, pair_target, pts, wts, offsets) -> np.ndarray:
     return blocks
 
 
-def single_layer_matrix(targets, vertices, triangles, rule: str = HEAD_RULE) -> np.ndarray:
+def single_layer_matrix(targets, vertices, triangles, rule: str = HEAD_RULE,
+                        semi_axes=None) -> np.ndarray:
     """Dense (3M, 3Nh) matrix, block (i, j) = int_{e_j} G(x_i - y) dS(y): SingleLayer.matrix."""
-    return SingleLayer(vertices, triangles, rule).matrix(targets)
+    return SingleLayer(vertices, triangles, rule, semi_axes).matrix(targets)
 
 
 def single_layer(targets, vertices, triangles, tractions, rule: str = HEAD_RULE,
-                 parallel: bool = True) -> np.ndarray:
+                 parallel: bool = True, semi_axes=None) -> np.ndarray:
     """sum_e int_e G(x_i - y) f_e dS(y) at targets (M, 3), an (M, 3) array: SingleLayer.__call__.
 
     Accurate for targets on the surface (including vertices and edges), near it
     and far from it; no 1/(8 pi mu) factor. Build a SingleLayer once to evaluate
     the same mesh repeatedly.
     """
-    return SingleLayer(vertices, triangles, rule)(targets, tractions, parallel=parallel)
+    return SingleLayer(vertices, triangles, rule, semi_axes)(targets, tractions,
+                                                             parallel=parallel)

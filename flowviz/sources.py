@@ -14,7 +14,10 @@ Quadrature (docs/model.md §11.2):
 
 - far from the body, the flagellum integral uses the run's own weights
   ``s_weight`` at the grid points, and the head integral the element rule
-  ``head_rule`` of the run (flowviz.quadrature.element_quadrature);
+  ``head_rule`` of the run (flowviz.quadrature.element_quadrature), on the
+  curved elements (the triangles' radial projections onto the spheroid
+  ``head_semi_axes``) when head_rule ends in CURVED_SUFFIX, as the swimmer's
+  runs do, and on the flat triangles otherwise;
 - targets within FLAGELLUM_NEAR panel lengths of the centreline get a refined
   line rule: x_f(s) and f_f(s) are interpolated by cubic splines through the
   grid points, every panel [s_k, s_k+1] gets GAUSS_POINTS Gauss-Legendre points
@@ -61,7 +64,7 @@ from flowviz.kernels import (
     stokeslet_gradient_sum,
     stokeslet_sum,
 )
-from flowviz.quadrature import NEAR_FACTOR, SingleLayer
+from flowviz.quadrature import NEAR_FACTOR, SingleLayer, head_rule_parts
 
 __all__ = [
     "FLAGELLUM_NEAR",
@@ -71,6 +74,7 @@ __all__ = [
     "Instant",
     "InstantFlow",
     "body_layer",
+    "head_semi_axes",
     "inside_mesh",
     "instant",
 ]
@@ -113,6 +117,7 @@ class Instant:
     head_rule: str
     head_angle: float
     head_body_vertices: np.ndarray
+    head_semi_axes: tuple[float, float, float] | None = None
 
 
 def instant(ds: xr.Dataset, index: int) -> Instant:
@@ -141,6 +146,7 @@ def instant(ds: xr.Dataset, index: int) -> Instant:
         head_rule=str(ds.attrs["head_rule"]),
         head_angle=angle,
         head_body_vertices=body,
+        head_semi_axes=head_semi_axes(ds.attrs),
     )
     for name in ("s_weight", "x", "f_flagellum", "head_vertices", "f_head"):
         if not np.all(np.isfinite(getattr(out, name))):
@@ -462,21 +468,40 @@ _LINE = {False: _line_loop(range), True: _line_loop(prange)}
 """_LINE[parallel]: the compiled loop of the refined line rule."""
 
 
+def head_semi_axes(attrs) -> tuple[float, float, float] | None:
+    """The head's semi-axes (a1, a2, a3) for a run whose head_rule names curved elements
+    (flowviz.quadrature.head_rule_parts: the elements are the triangles' radial
+    projections onto that spheroid, docs/model.md §3.3), else None (flat triangles)."""
+    if "head_rule" not in attrs or not head_rule_parts(str(attrs["head_rule"]))[1]:
+        return None
+    if "head_semi_axes" not in attrs:
+        raise ValueError(f"run attribute head_rule = {attrs['head_rule']!r} (curved head "
+                         "elements) needs the attribute head_semi_axes")
+    axes = np.asarray(attrs["head_semi_axes"], dtype=float).reshape(-1)
+    if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
+        raise ValueError(f"run attribute head_semi_axes = {attrs['head_semi_axes']!r} must be "
+                         "three positive numbers")
+    return (float(axes[0]), float(axes[1]), float(axes[2]))
+
+
 @functools.lru_cache(maxsize=4)
-def _layer_of(vertices: bytes, triangles: bytes, rule: str) -> SingleLayer:
+def _layer_of(vertices: bytes, triangles: bytes, rule: str,
+              semi_axes: tuple[float, float, float] | None) -> SingleLayer:
     return SingleLayer(np.frombuffer(vertices).reshape(-1, 3),
-                       np.frombuffer(triangles, dtype=np.int64).reshape(-1, 3), rule)
+                       np.frombuffer(triangles, dtype=np.int64).reshape(-1, 3), rule, semi_axes)
 
 
 def body_layer(inst: Instant) -> SingleLayer:
     """The flowviz.quadrature.SingleLayer of an instant's head in the body frame.
 
-    Cached by mesh and rule, so that all instants of a run share one (its
-    precomputed quadrature points); docs/model.md §11.2.
+    Cached by mesh, rule and semi-axes, so that all instants of a run share one
+    (its precomputed quadrature points); docs/model.md §11.2. Curved elements for
+    a head_rule ending in CURVED_SUFFIX (the swimmer's runs), flat triangles else.
     """
     vertices = np.ascontiguousarray(inst.head_body_vertices, dtype=np.float64)
     triangles = np.ascontiguousarray(inst.head_triangles, dtype=np.int64)
-    return _layer_of(vertices.tobytes(), triangles.tobytes(), inst.head_rule)
+    return _layer_of(vertices.tobytes(), triangles.tobytes(), inst.head_rule,
+                     inst.head_semi_axes)
 
 
 class InstantFlow:

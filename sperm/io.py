@@ -361,7 +361,7 @@ class RunWriter:
         self._in_shadow = self._published
 
     def _write_header(self, nc) -> None:
-        from flowviz.quadrature import HEAD_RULE
+        from flowviz.quadrature import CURVED_HEAD_RULE
         from sperm import __version__
 
         p = self.params
@@ -378,7 +378,7 @@ class RunWriter:
             "git_commit": _git_commit(),
             "date_created": _now(),
             FORMAT_ATTR: FORMAT_VERSION,
-            "head_rule": HEAD_RULE,
+            "head_rule": CURVED_HEAD_RULE,
             **p.to_attrs(),
             **self._extra_attrs,
         }

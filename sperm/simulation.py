@@ -457,7 +457,7 @@ def _records_dataset(params: Params, static: dict[str, np.ndarray], records, ext
     """In-memory Dataset with the contract's variables, dims and attributes."""
     import xarray as xr
 
-    from flowviz.quadrature import HEAD_RULE
+    from flowviz.quadrature import CURVED_HEAD_RULE
 
     times = np.array([t for t, _ in records], dtype=np.float64)
     data = {}
@@ -473,7 +473,7 @@ def _records_dataset(params: Params, static: dict[str, np.ndarray], records, ext
         "s": ("s", static["s"], {"long_name": "arc length", "units": "L"}),
         "xyz": ("xyz", np.array(["x", "y", "z"])),
     }
-    attrs = dict(params.to_attrs(), head_rule=HEAD_RULE, Conventions="CF-1.10",
+    attrs = dict(params.to_attrs(), head_rule=CURVED_HEAD_RULE, Conventions="CF-1.10",
                  title="sperm swimmer run (in memory)", **extra_attrs)
     attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in attrs.items()}
     return xr.Dataset(data, coords=coords, attrs=attrs)

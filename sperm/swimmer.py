@@ -30,7 +30,7 @@ from numba import njit
 from scipy.linalg import lapack, solve_banded
 
 from flowviz.kernels import stokeslet_sum
-from flowviz.quadrature import triangle_geometry
+from flowviz.quadrature import HEAD_RULE, SingleLayer
 from sperm import dynein, flagellum
 from sperm.hydro import slender
 from sperm.params import Params
@@ -228,7 +228,7 @@ class Swimmer:
             self.head_vertices, self.head_triangles = head.vertices, head.triangles
             self.head_area, self.head_centroids = head.areas, head.centroids
             self.junction = head.junction.copy()
-            self._arm = self.head_centroids - self.junction  # flat centroids - x(0), body frame
+            self._arm = self.head_centroids - self.junction  # element centroids - x(0), body frame
             self.head_collocation = head.collocation  # where the no-slip A f = w holds
             # inverse of the deflated single layer (docs §3.4, §7.3), C order for _matvec
             self._A_inv = np.ascontiguousarray(head.A_inv)
@@ -248,8 +248,10 @@ class Swimmer:
 
             self.head = None
             self.head_vertices, self.head_triangles = spheroid_mesh(p.head_semi_axes, p.Nh)
-            geometry = triangle_geometry(self.head_vertices, self.head_triangles)
-            self.head_area, self.head_centroids = geometry["areas"], geometry["centroids"]
+            # the curved elements' areas and centroids, as for the free swimmer (HeadModel)
+            layer = SingleLayer(self.head_vertices, self.head_triangles, HEAD_RULE,
+                                p.head_semi_axes)
+            self.head_area, self.head_centroids = layer.areas, layer.element_centroids
             self._arm = self.head_centroids - self.junction
 
     def _init_junction_rule(self) -> None:

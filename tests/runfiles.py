@@ -17,7 +17,7 @@ import xarray as xr
 
 from flowviz.contract import CONVENTIONS, VARIABLES
 from flowviz.grids import rotation_z
-from flowviz.quadrature import HEAD_RULE, triangle_geometry
+from flowviz.quadrature import HEAD_RULE, element_quadrature, triangle_geometry
 
 
 def trapezoid_weights(s: np.ndarray) -> np.ndarray:
@@ -45,6 +45,7 @@ def run_dataset(
     Sp: float = 1.0,
     xi_perp: float = 1.0,
     head_rule: str = HEAD_RULE,
+    head_semi_axes=None,
     base: str = "free",
 ) -> xr.Dataset:
     """A complete contract Dataset from the sources of a flow.
@@ -53,7 +54,9 @@ def run_dataset(
     (nt, 3), head_angle (nt,), head_vertices (Nv, 3) body frame, head_triangles
     (Nh, 3), f_head (nt, Nh, 3) lab frame. phi defaults to the tangent angle
     of x; variables no flow needs (motor fractions, contact forces, energies)
-    are zeros; s_weight defaults to the trapezoidal rule.
+    are zeros; s_weight defaults to the trapezoidal rule. A curved head_rule (the
+    swimmer's, flowviz.quadrature.CURVED_HEAD_RULE) needs head_semi_axes; head_area is
+    then the curved elements' areas.
     """
     t = np.asarray(times, dtype=float)
     s = np.asarray(s, dtype=float)
@@ -65,6 +68,9 @@ def run_dataset(
         dx = np.gradient(x, s, axis=1)
         phi = np.arctan2(dx[..., 1], dx[..., 0])
     area = triangle_geometry(verts, tri)["areas"] if tri.shape[0] else np.zeros(0)
+    if head_semi_axes is not None and tri.shape[0]:
+        area = element_quadrature(verts, tri, head_rule, head_semi_axes)[1].reshape(
+            tri.shape[0], -1).sum(axis=1)
     ddt = (lambda a: np.gradient(a, t, axis=0)) if nt > 1 else np.zeros_like
     data = {
         "phi": phi,
@@ -102,6 +108,7 @@ def run_dataset(
         "dt": float(np.diff(t).min()) if nt > 1 else 1.0,
         "base": base,
         "head_rule": head_rule,
+        **({} if head_semi_axes is None else {"head_semi_axes": list(head_semi_axes)}),
         "Conventions": CONVENTIONS,
         "title": "synthetic run for flowviz tests",
     }
@@ -235,6 +242,8 @@ def rigid_head_run(head, translation, rotation, *, center=(0.0, 0.0, 0.0), angle
     """
     f_body = head.solve(head.rigid_velocity(np.asarray(translation, float),
                                             np.asarray(rotation, float)))
+    kw = {"head_rule": head.head_rule,
+          "head_semi_axes": head.semi_axes if head.curved else None, **kw}
     ds = head_run(head.vertices, head.triangles, f_body, center=center, angle=angle, nf=nf, **kw)
     if force_free:
         net = head.net_force(f_body) @ rotation_z(angle).T

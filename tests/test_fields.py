@@ -170,7 +170,8 @@ def test_no_slip_on_a_rigid_head(head1280, rng):
     omega_body = np.array([0.0, 0.0, 4.0])
     f_body = hm.solve(hm.rigid_velocity(u_body, omega_body))
     angle, center = 0.7, np.array([0.2, -0.1, 0.0])
-    ds = head_run(hm.vertices, hm.triangles, f_body, center=center, angle=angle)
+    ds = head_run(hm.vertices, hm.triangles, f_body, center=center, angle=angle,
+                  head_rule=hm.head_rule, head_semi_axes=hm.semi_axes)
     tri = hm.triangles
     pick = lambda n, k: rng.choice(n, k, replace=False)  # noqa: E731
     e = pick(tri.shape[0], 25)

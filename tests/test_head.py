@@ -149,16 +149,41 @@ def _exact(key):
 
 @pytest.mark.parametrize("key", list(SHAPES))
 def test_head_resistance_matches_exact_and_converges(resistances, key):
+    """Curved elements (docs/model.md §3.3, §3.6): third order in h ~ Nh^(-1/2).
+
+    Measured relative errors of the diagonal at Nh = 80 / 320 / 1280: forces
+    (axial, transverse) 2.4e-5 / 2.5e-7 / 2.3e-9 (sphere: the exact traction is
+    uniform, what remains is the quadrature of the curved elements), 1.1e-4 / 1.2e-5 /
+    1.4e-6 (0.6), -2.6e-3 / 8.6e-5 / 1.2e-5 and -6.3e-3 / 9.3e-5 / 1.4e-5 (0.3);
+    torques -0.25 / -0.032 / -0.0040 % (sphere), the largest -1.07 / -0.065 / -0.0085 %
+    (axial torque of the 0.3 spheroid); fitted orders of the torques 2.96-3.49, of the
+    spheroids' forces 3.0-4.4 (flat elements: second order, 0.17-0.83 % at Nh = 320).
+    """
     exact = _exact(key)
     errors = np.array([np.abs(np.diag(resistances[key, n]) / exact - 1) for n in SIZES])
-    # at Nh = 1280 (measured: forces 0.044-0.065%, torques 0.12-0.22%)
-    assert np.all(errors[-1] < 0.01), errors[-1]
-    # second order in the element size h ~ Nh^(-1/2), fitted over 80, 320, 1280
-    # (measured 1.72-1.98; the torques approach 2 from below)
+    assert np.all(errors[-1] < 5e-4), errors[-1]
+    assert np.all(errors[1] < 1e-3), errors[1]
     h = 1 / np.sqrt(np.array(SIZES))
-    for k in (0, 1, 4):  # axial force, transverse force, torque about a minor axis
+    for k in (3, 4):  # torques about the major and a minor axis
         order = np.polyfit(np.log(h), np.log(errors[:, k]), 1)[0]
-        assert 1.6 < order < 2.4, (k, errors[:, k], order)
+        assert 2.7 < order < 3.8, (k, errors[:, k], order)
+    for k in (0, 1):  # forces: exact to quadrature on the sphere, third order else
+        assert errors[-1, k] < 3e-5, (k, errors[:, k])
+        if key != "sphere":
+            order = np.polyfit(np.log(h[1:]), np.log(errors[1:, k]), 1)[0]
+            assert 2.6 < order < 4.6, (k, errors[:, k], order)
+
+
+@pytest.mark.parametrize("key", list(SHAPES))
+def test_curved_elements_beat_flat_ones(resistances, key):
+    """Every diagonal resistance of the curved elements is at least 3x closer to the exact
+    spheroid than the flat elements' (the model before issue 14) at Nh = 320 (measured
+    6.4x for the 0.3 spheroid's axial torque, 9.6-40x for the other torques, 24-6500x
+    for the forces)."""
+    exact = _exact(key)
+    flat = np.abs(np.diag(head_resistance(SHAPES[key], 320, curved=False)) / exact - 1)
+    curved = np.abs(np.diag(resistances[key, 320]) / exact - 1)
+    assert np.all(curved < flat / 3), (curved, flat)
 
 
 @pytest.mark.parametrize("key", list(SHAPES))
@@ -216,7 +241,8 @@ def test_no_slip_on_surface_and_at_junction(paper_heads):
     """Rigid motions of the paper's head: the single layer of the BEM tractions, evaluated
     between the collocation points (vertices, including the junction and the other
     valence-5 vertices where the error peaks, and edge midpoints on the spheroid), is the
-    rigid motion to the discretisation error, which falls at second order; on the axis
+    rigid motion to the discretisation error, which falls at third order on the curved
+    elements (second on flat ones); on the axis
     beyond the junction it matches the exact flow (Chwang & Wu)."""
     a1, a2, _ = PAPER_HEAD
     s = a1 * np.array([1e-4, 1e-3, 1e-2, 0.05, 0.2, 1.0])
@@ -249,35 +275,45 @@ def test_no_slip_on_surface_and_at_junction(paper_heads):
         f = model.solve(np.tile([1.0, 0, 0], (n, 1)))
         exact = _chwang_wu_axial(axis, a1, a2)
         errors[n, "axis"] = np.abs(model.single_layer(axis, f) - exact).max()
-    # measured, relative to the largest rigid speed, at Nh = 320 / 1280: on the surface
-    # x 1.2% / 0.31%, y 2.5% / 0.72% (at the junction), rotation about e_z through the
-    # junction 3.4% / 1.0% (at the rear pole); at the junction x 0.96% / 0.074%; on the
-    # axis beyond the junction against Chwang & Wu 1.0% / 0.12%
-    for name, bound in (("x", 5e-3), ("y", 1e-2), ("rot", 1.3e-2)):
+    # measured, relative to the largest rigid speed, at Nh = 320 / 1280 with the curved
+    # elements: on the surface x 0.082% / 0.011%, y 0.12% / 0.015% (at the junction),
+    # rotation about e_z through the junction 0.23% / 0.030%; at the junction x 0.082% /
+    # 0.011%; on the axis beyond the junction against Chwang & Wu 0.082% / 0.011% (flat
+    # elements: x 1.2% / 0.31%, y 2.5% / 0.72%, rotation 3.4% / 1.0%, axis 1.0% / 0.12%)
+    for name, bound in (("x", 5e-4), ("y", 5e-4), ("rot", 1e-3)):
         assert errors[1280, name] < bound
-        assert errors[1280, name] < 0.4 * errors[320, name]
-        assert errors[1280, name, "junction"] < 1e-2
-    assert errors[1280, "x", "junction"] < 2e-3
-    assert errors[1280, "axis"] < 2e-3
-    assert errors[1280, "axis"] < 0.3 * errors[320, "axis"]
+        assert errors[1280, name] < 0.25 * errors[320, name]
+        assert errors[1280, name, "junction"] < 1e-3
+    assert errors[1280, "x", "junction"] < 3e-4
+    assert errors[1280, "axis"] < 3e-4
+    assert errors[1280, "axis"] < 0.25 * errors[320, "axis"]
 
 
 def test_null_space_and_deflated_solve(paper_heads, rng):
-    """A uniform normal traction makes no flow on a closed surface (A n ~ 0); the deflated
-    solve gives A f = w for w in the range of A (w = A g), with zero mean normal traction
-    (f = g - c n), also in float32."""
+    """A uniform normal traction makes no flow on a closed surface: on the curved elements
+    the piecewise-constant mean normal n is that null vector up to the discretisation,
+    |A n| ~ 5e-4 |A| |n| at Nh = 320, second order (1.3e-4 at 1280); the deflated solve
+    A' f = A f + n (a n . f) = w gives, for w = A g in the range of A, f = g - c n with
+    zero mean normal traction up to that error, also in float32."""
     model = paper_heads[320]
     n, a = model.normals, model.areas
-    scale = np.linalg.norm(model.A, 2)
-    assert np.linalg.norm(model.A @ n.ravel()) < 1e-6 * scale * np.linalg.norm(n)
-    assert np.linalg.cond(model.A_deflated) < 1e3
+    null = {k: np.linalg.norm(m.A @ m.normals.ravel()) / (np.linalg.norm(m.A, 2)
+                                                           * np.linalg.norm(m.normals))
+            for k, m in paper_heads.items()}
+    assert null[320] < 1e-3, null  # measured 4.7e-4 at 320, 1.3e-4 at 1280
+    assert null[1280] < 0.4 * null[320], null
+    # the mean normal carries no force and no torque (closed surface, mirror symmetries)
+    assert np.abs(a @ n).max() < 1e-14 * a.sum()
+    assert np.abs(a @ np.cross(model.centroids, n)).max() < 1e-14 * a.sum()
+    assert np.linalg.cond(model.A_deflated) < 1e3  # measured 53
     g = rng.normal(size=(320, 3))
     w = (model.A @ g.ravel()).reshape(-1, 3)
     f = model.solve(w)
     c = np.sum(a[:, None] * n * g) / a.sum()
-    np.testing.assert_allclose(f, g - c * n, atol=1e-8 * np.abs(g).max())
-    np.testing.assert_allclose(model.A @ f.ravel(), w.ravel(), atol=1e-10 * np.abs(w).max())
-    assert abs(np.sum(a[:, None] * n * f)) < 1e-8 * np.abs(f).max() * a.sum()
+    np.testing.assert_allclose(f, g - c * n, atol=1e-3 * np.abs(g).max())  # measured 7e-5
+    np.testing.assert_allclose(model.A_deflated @ f.ravel(), w.ravel(),
+                               atol=1e-12 * np.abs(w).max())
+    assert abs(np.sum(a[:, None] * n * f)) < 1e-4 * np.abs(w).max()  # measured 1e-5
     np.testing.assert_allclose(model.A_inv @ w.ravel(), f.ravel(), atol=1e-10 * np.abs(f).max())
     f32 = model.solve(w.ravel(), precision="single")
     assert np.abs(f32 - f).max() < 1e-5 * np.abs(f).max()
@@ -305,3 +341,82 @@ def test_head_bad_input(paper_heads):
         model.single_layer(np.zeros((1, 3)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match="targets"):
         model.single_layer(np.zeros((1, 4)), np.zeros((320, 3)))
+
+
+# -- no-slip over the whole surface (issue 14) ----------------------------------------
+
+DEFAULT_HEAD = (0.1, 0.05, 0.05)  # sperm.params.HEAD_SEMI_AXES_DEFAULT, R_h = 2
+
+
+def _whole_surface(model, rng, n_random=2000, offset=1e-6):
+    """Vertices, all edge midpoints (projected) and random points of the spheroid (radial
+    projections of Gaussian directions), each pushed ``offset`` outwards along the
+    spheroid's normal."""
+    axes = np.asarray(model.semi_axes)
+    tri = model.triangles
+    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]),
+                              axis=1), axis=0)
+    sets = {"vertices": model.vertices,
+            "midpoints": project_onto_spheroid(model.vertices[edges].mean(axis=1), axes),
+            "random": project_onto_spheroid(rng.normal(size=(n_random, 3)), axes)}
+    out = {}
+    for name, y in sets.items():
+        normal = y / axes**2
+        out[name] = y + offset * normal / np.linalg.norm(normal, axis=1)[:, None]
+    return out
+
+
+def _no_slip_errors(model, rng):
+    """(max, median) of |u - rigid| / max |rigid| per (motion, point set): translations
+    along e_x, e_y and the rotation about e_z through the junction (|Omega| a1 = 1)."""
+    a1 = model.semi_axes[0]
+    motions = {"x": ([1.0, 0, 0], [0, 0, 0]), "y": ([0, 1.0, 0], [0, 0, 0]),
+               "rot": ([0, 0, 0], [0, 0, 1 / a1])}
+    points = _whole_surface(model, rng)
+    out = {}
+    for name, (u, omega) in motions.items():
+        f = model.solve(model.rigid_velocity(u, omega, point=model.junction))
+        for key, x in points.items():
+            rigid = np.asarray(u) + np.cross(omega, x - model.junction)
+            miss = np.linalg.norm(model.single_layer(x, f) - rigid, axis=1)
+            speed = np.linalg.norm(rigid, axis=1).max()
+            out[name, key] = (miss.max() / speed, np.median(miss) / speed)
+    return out
+
+
+@pytest.fixture(scope="module")
+def default_head_errors():
+    rng = np.random.default_rng(14)
+    return {n: _no_slip_errors(HeadModel(DEFAULT_HEAD, n), rng) for n in SIZES}
+
+
+def test_no_slip_everywhere_on_the_default_head(default_head_errors):
+    """Issue 14: the BEM tractions of rigid motions of the default head (0.1, 0.05, 0.05),
+    evaluated 1e-6 outside the spheroid at every vertex, every edge midpoint and 2000
+    random surface points, give the rigid motion within 1 % of the head speed at
+    Nh = 320. Measured with the curved elements (docs/model.md §3.6), max / largest
+    median over the three motions: vertices 0.45 / 0.018 %, midpoints 0.11 / 0.019 %,
+    random 0.46 / 0.078 % (the worst: rotation, element interiors near the nose; 0.58 %
+    with another draw of the random points); with the flat elements 4.5 / 0.64 %,
+    1.0 / 0.14 %, 3.1 / 0.13 %."""
+    errors = default_head_errors[320]
+    worst = max(e[0] for e in errors.values())
+    assert worst < 0.01, {k: e[0] for k, e in errors.items()}
+    for key in ("vertices", "midpoints", "random"):
+        assert max(errors[m, key][1] for m in ("x", "y", "rot")) < 1.5e-3, key
+
+
+def test_no_slip_error_order_in_nh(default_head_errors):
+    """The whole-surface maximum falls at second order in h ~ Nh^(-1/2) or faster over
+    Nh = 80, 320, 1280 (measured: max 2.7 / 0.46 / 0.13 %, fitted order 2.2, set by the
+    piecewise-constant traction inside the elements; at the vertices 2.7 / 0.45 /
+    0.065 %, order 2.7; at the edge midpoints 0.69 / 0.11 / 0.025 %, order 2.4)."""
+    h = 1 / np.sqrt(np.array(SIZES))
+    worst = np.array([max(e[0] for e in default_head_errors[n].values()) for n in SIZES])
+    order = np.polyfit(np.log(h), np.log(worst), 1)[0]
+    assert order > 1.8, (worst, order)
+    assert worst[-1] < 0.003, worst
+    for key in ("vertices", "midpoints", "random"):
+        series = np.array([max(default_head_errors[n][m, key][0] for m in ("x", "y", "rot"))
+                           for n in SIZES])
+        assert np.polyfit(np.log(h), np.log(series), 1)[0] > 1.8, (key, series)

@@ -94,9 +94,9 @@ def test_round_trip_is_exact_and_follows_the_contract(tmp_path, params, rng):
     # global attributes: every Params field and the provenance
     for key, value in params.to_dict().items():
         np.testing.assert_array_equal(ds.attrs[key], value)
-    from flowviz.quadrature import HEAD_RULE
+    from flowviz.quadrature import CURVED_HEAD_RULE
 
-    assert ds.attrs["head_rule"] == HEAD_RULE
+    assert ds.attrs["head_rule"] == CURVED_HEAD_RULE  # curved elements (docs/model.md §3.3)
     assert ds.attrs["Conventions"] == "CF-1.10"
     assert ds.attrs[io.FORMAT_ATTR] == io.FORMAT_VERSION
     assert ds.attrs["sperm_version"] == sperm.__version__

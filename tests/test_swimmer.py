@@ -187,9 +187,17 @@ def free_run():
 
 
 def test_free_swimmer_is_force_and_torque_free(free_run):
-    """sum_i w_i f_f + sum_e a_e f_h = 0 and the torque, with the run's own weights."""
+    """sum_i w_i f_f + sum_e a_e f_h = 0 and the torque, with the run's own weights; the
+    head's torque arms are the centroids of its curved elements (the run's head_rule,
+    flowviz.quadrature.SingleLayer.element_centroids, docs/model.md §3.3)."""
+    from flowviz.quadrature import SingleLayer
+    from flowviz.sources import head_semi_axes
+
     _, ds = free_run
     w, area = ds.s_weight.values, ds.head_area.values
+    layer = SingleLayer(ds.head_vertices.values, ds.head_triangles.values,
+                        ds.attrs["head_rule"], head_semi_axes(ds.attrs))
+    np.testing.assert_allclose(layer.areas, area, rtol=1e-14)
     for k in range(ds.sizes["time"]):
         rec = ds.isel(time=k)
         f_f, f_h = rec.f_flagellum.values, rec.f_head.values
@@ -197,8 +205,7 @@ def test_free_swimmer_is_force_and_torque_free(free_run):
         theta = float(rec.head_angle)
         rot = np.array([[np.cos(theta), -np.sin(theta), 0], [np.sin(theta), np.cos(theta), 0],
                         [0, 0, 1]])
-        vertices = rec.head_center.values + ds.head_vertices.values @ rot.T
-        centroids = vertices[ds.head_triangles.values].mean(axis=1)
+        centroids = rec.head_center.values + layer.element_centroids @ rot.T
         force = w @ f_f + area @ f_h
         torque = w @ np.cross(x, f_f) + area @ np.cross(centroids, f_h)
         scale = np.abs(w[:, None] * f_f).sum() + 1e-300

@@ -265,13 +265,12 @@ def test_flow_satisfies_no_slip_on_the_head(no_slip_run):
 
     Rigid motion v(0) + Omega e_z x (y - x(0)) from base_velocity,
     base_angular_velocity and the junction x(s = 0); errors relative to the largest
-    rigid speed on the head. Measured (Nf = 41, Nh = 320, 4 instants) with the former
-    head (0.0625, 0.0375): collocation points 0.08 % and edge midpoints 0.76 % away from
-    the junction (> 0.02 L), 0.81 % at the points next to it (where the flagellum's line
-    of Stokeslets starts); with the default R_h = 2 head (0.1, 0.05) the edge midpoints
-    reach 1.01 %: the between-node error of the piecewise-constant tractions, second
-    order in the element size (docs/model.md §11.8: 0.74 / 0.24 % at Nh = 320 / 1280 on
-    a beating run), hence the bound of 1.5 % at Nh = 320.
+    rigid speed on the head. Measured (Nf = 41, Nh = 320, 4 instants, default R_h = 2
+    head (0.1, 0.05)) with the curved head elements (docs/model.md §3.3): collocation
+    points 0.11 % and edge midpoints 0.18 % away from the junction (> 0.02 L), 0.40 %
+    at the points next to it (where the flagellum's line of Stokeslets starts); with
+    the former flat elements the edge midpoints reached 1.01 % (the polyhedron's
+    geometric error, second order), now within the issue's 1 %.
     """
     ds = no_slip_run
     colloc, mids = _head_surface_points(ds)
@@ -287,7 +286,7 @@ def test_flow_satisfies_no_slip_on_the_head(no_slip_run):
         error = np.linalg.norm(u - rigid, axis=1) / np.linalg.norm(rigid, axis=1).max()
         away = np.linalg.norm(lab - junction, axis=1) > 0.02
         assert error[away & is_colloc].max() < 0.002, error[away & is_colloc].max()
-        assert error[away].max() < 0.015, error[away].max()
+        assert error[away].max() < 0.01, error[away].max()
         assert error.max() < 0.02, error.max()
 
 

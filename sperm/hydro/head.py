@@ -2,7 +2,7 @@
 
 The velocity of the head surface is the single layer of its tractions plus the
 flagellum's contribution (paper Eq. (eq:noslip)); discretised with one traction
-vector f_j per flat triangle e_j (paper Eq. (eq:discrBI); docs/model.md section 3):
+vector f_j per element e_j (paper Eq. (eq:discrBI); docs/model.md section 3):
 
     sum_j A_ij f_j = w_i,     A_ij = int_{e_j} G(x_i - y) dS(y)   (3 x 3 blocks),
 
@@ -10,19 +10,25 @@ where G is the Stokeslet without 1/(8 pi mu) (flowviz.kernels) and w the
 velocity scaled as in docs/model.md Eq. (1.1): w = (Sp^4/xi_perp) u in the
 swimmer's units, w = 8 pi mu u in a resistance problem (section 3.1).
 
-Collocation (section 3.3): x_i is the centroid of e_i projected radially onto
-the spheroid (``collocation``), so the no-slip condition holds on the true
-surface; this cancels the leading geometric error of the inscribed polyhedron,
-whose faces lie inside the spheroid by about h^2 kappa / 6 (collocating on the
-flat centroids underestimates forces by that fraction and torques by three
-times it). Traction integrals (force, torque) are over the flat triangles,
-with the flat centroids as torque arms.
+Curved elements (default, issue 14; docs/model.md §3.3, Eqs. (3.3b)-(3.3d)):
+e_j is the radial projection P(T_j) of the mesh's flat triangle T_j onto the
+spheroid, so the elements tile the true surface exactly and the traction is
+constant on each; the integrals use the flat triangle as parameter plane
+(flowviz.quadrature.SingleLayer with ``semi_axes``). Collocation: x_i = P(c_i),
+the image of the flat centroid (``collocation``). Traction integrals (force,
+torque) are over the curved elements: areas a_j = int_{e_j} dS and torque arms
+the element centroids int_{e_j} y dS / a_j, by the head rule (the run file's
+``head_area`` and head_rule HEAD_RULE + CURVED_SUFFIX). Against the flat
+elements (``curved=False``, the inscribed polyhedron, collocation on the
+spheroid), the no-slip error between collocation points falls 8x (from 4.5 %
+to 0.58 % of the head speed at Nh = 320 on the default head) and the
+resistance error 10-90x, for the same unknowns and the same step cost.
 
 A (3Nh x 3Nh, body frame: centre at the origin, major axis along e_x, junction
 at the +x pole vertex) is assembled once per mesh by
 flowviz.quadrature.SingleLayer.matrix. A uniform normal traction makes no flow
-on a closed surface, so A n ~ 0 (to 1e-8 relative): A is deflated to
-A + n (a n)^T (a the areas, n the normals; section 3.4), which is well
+on a closed surface, so A n ~ 0: A is deflated to A + n (a n)^T (a the areas,
+n the elements' mean unit normals; section 3.4), which is well
 conditioned and has the same solutions for velocities in the range of A up to
 the pressure-like part c n (no force, no torque). Its LU factors are kept, and
 its explicit inverse (the swimmer applies it once per step) is formed on first use.
@@ -37,7 +43,7 @@ import numpy as np
 import scipy.linalg
 
 from flowviz import checks
-from flowviz.quadrature import HEAD_RULE, SingleLayer
+from flowviz.quadrature import CURVED_SUFFIX, HEAD_RULE, SingleLayer
 from sperm.hydro.mesh import (
     JUNCTION_VERTEX,
     check_semi_axes,
@@ -55,7 +61,7 @@ class UnitResponses(NamedTuple):
         of unit motion k at the collocation points: k = 0, 1, 2 translation along e_x,
         e_y, e_z; k = 3, 4, 5 rotation about e_x, e_y, e_z through ``point``.
     force_torque : (6, 6); column k is (F, T) = (sum_j a_j f_j,
-        sum_j a_j (c_j - point) x f_j) of response k (c_j the flat centroids).
+        sum_j a_j (c_j - point) x f_j) of response k (c_j the element centroids).
     point : (3,) the centre of rotation and of the torques.
 
     Scaled units: physical tractions are (w/u) f, i.e. 8 pi mu f for a resistance
@@ -75,31 +81,42 @@ class HeadModel:
     ----------
     semi_axes : (a1, a2, a3), a1 >= a2 = a3 > 0, major axis along e_x
     n_triangles : Nh, one of sperm.params.HEAD_MESH_SIZES
+    curved : True (default): the elements are the flat triangles' radial projections
+        onto the spheroid; False: the flat triangles (the inscribed polyhedron, the
+        model before issue 14, kept for comparison)
 
     Attributes
     ----------
     semi_axes : tuple of 3 floats
     vertices : (Nv, 3) float64, triangles : (Nh, 3) int32  (sperm.hydro.mesh)
-    centroids, normals : (Nh, 3) flat-triangle centroids and outward unit normals
-    collocation : (Nh, 3) centroids projected radially onto the spheroid, where A f = w
-    areas : (Nh,) triangle areas, the weights of head integrals
+    centroids : (Nh, 3) element centroids int_e y dS / a_e, the torque arms (the flat
+        centroids if not curved)
+    normals : (Nh, 3) the elements' mean outward unit normals (flat normals if not curved)
+    collocation : (Nh, 3) flat centroids projected radially onto the spheroid, where A f = w
+    areas : (Nh,) element areas, the weights of head integrals
     junction : (3,) the +x pole vertex (a1, 0, 0), where the flagellum starts
     A : (3Nh, 3Nh) single-layer matrix (nearly singular: A n ~ 0, section 3.4)
     A_deflated : A + n (a n)^T, invertible; lu its LU factors (scipy.linalg.lu_factor);
         A_inv its explicit inverse and A_inv32 in float32 (formed on first use)
     rule : name of the regular triangle rule (flowviz.quadrature.HEAD_RULE)
+    head_rule : the run file's head_rule, rule + CURVED_SUFFIX if curved
     layer : the flowviz.quadrature.SingleLayer of the mesh
     """
 
-    def __init__(self, semi_axes, n_triangles: int) -> None:
+    def __init__(self, semi_axes, n_triangles: int, curved: bool = True) -> None:
         self.semi_axes = check_semi_axes(semi_axes)
+        if not isinstance(curved, bool | np.bool_):
+            raise ValueError(f"curved must be True or False, got {curved!r}")
+        self.curved = bool(curved)
         self.vertices, self.triangles = spheroid_mesh(self.semi_axes, n_triangles)
-        self.layer = SingleLayer(self.vertices, self.triangles, HEAD_RULE)
+        self.layer = SingleLayer(self.vertices, self.triangles, HEAD_RULE,
+                                 self.semi_axes if self.curved else None)
         self.rule = self.layer.rule
-        self.centroids = self.layer.centroids
+        self.head_rule = self.rule + CURVED_SUFFIX if self.curved else self.rule
+        self.centroids = self.layer.element_centroids
         self.areas = self.layer.areas
-        self.normals = self.layer.normals
-        self.collocation = project_onto_spheroid(self.centroids, self.semi_axes)
+        self.normals = self.layer.element_normals
+        self.collocation = project_onto_spheroid(self.layer.centroids, self.semi_axes)
         self.junction = self.vertices[JUNCTION_VERTEX].copy()
         self.A = self.layer.matrix(self.collocation)
         normals = self.normals.ravel()
@@ -164,11 +181,13 @@ class HeadModel:
         return u + np.cross(omega, self.collocation - self._point(point))
 
     def net_force(self, tractions) -> np.ndarray:
-        """F = int f dS = sum_j a_j f_j, exact for piecewise-constant tractions."""
+        """F = int f dS = sum_j a_j f_j, exact for piecewise-constant tractions (a_j the
+        element areas, by the head rule on curved elements)."""
         return self.areas @ self._field("tractions", tractions)
 
     def net_torque(self, tractions, point=None) -> np.ndarray:
-        """T = int (y - point) x f dS = sum_j a_j (c_j - point) x f_j, c_j the flat centroids."""
+        """T = int (y - point) x f dS = sum_j a_j (c_j - point) x f_j, c_j the element
+        centroids (exact for piecewise-constant tractions, to the head rule's accuracy)."""
         f = self._field("tractions", tractions)
         return self.areas @ np.cross(self.centroids - self._point(point), f)
 
@@ -202,11 +221,11 @@ class HeadModel:
         return self.layer.evaluate(targets, f, parallel=parallel)
 
 
-def head_resistance(semi_axes, n_triangles: int) -> np.ndarray:
+def head_resistance(semi_axes, n_triangles: int, curved: bool = True) -> np.ndarray:
     """6x6 resistance R of the head, (F, T) = R (U, Omega), for unit viscosity.
 
     Body frame (major axis along e_x), torque and rotation about the centre,
     F and T the force and torque exerted by the head on the fluid. With
     u = A f / (8 pi) (docs/model.md section 3), R = 8 pi UnitResponses.force_torque.
     """
-    return 8.0 * np.pi * HeadModel(semi_axes, n_triangles).unit_responses().force_torque
+    return 8.0 * np.pi * HeadModel(semi_axes, n_triangles, curved).unit_responses().force_torque
