@@ -1,4 +1,5 @@
-"""Triangle quadrature and the single layer (flowviz.quadrature; docs/model.md section 3).
+"""Triangle quadrature and the single layer (flowviz.quadrature, flowviz.single_layer;
+docs/model.md section 3), on flat and on curved elements.
 
 Exact answers: polynomial moments of a triangle, closed-form integrals of 1/|x - y|
 over a flat triangle, the flow of a translating sphere (Stokeslet + source doublet).
@@ -289,11 +290,13 @@ def test_rule_kernel_same_without_jit():
         np.testing.assert_allclose(np.array(w_py), w, rtol=1e-13, atol=1e-16)
 
 
-@pytest.fixture(scope="module")
-def head_layer():
-    """The swimmer's default head: spheroid (0.0625, 0.0375, 0.0375), Nh = 320."""
-    vertices, triangles = spheroid_mesh((0.0625, 0.0375, 0.0375), 320)
-    return SingleLayer(vertices, triangles)
+@pytest.fixture(scope="module", params=["flat", "curved"])
+def head_layer(request):
+    """The former default head: spheroid (0.0625, 0.0375, 0.0375), Nh = 320, with flat
+    elements and with the curved ones (the triangles' radial projections on it)."""
+    axes = (0.0625, 0.0375, 0.0375)
+    vertices, triangles = spheroid_mesh(axes, 320)
+    return SingleLayer(vertices, triangles, semi_axes=axes if request.param == "curved" else None)
 
 
 def test_evaluate_equals_the_dense_matrix(head_layer, rng):
@@ -391,3 +394,98 @@ def test_evaluate_bad_input_raises(head_layer):
     with pytest.raises(ValueError, match="tractions"):
         head_layer.evaluate(x, f[:-1])
     assert head_layer.evaluate(np.zeros((0, 3)), f, gradient=True).shape == (0, 3, 3)
+
+
+# -- curved elements (docs/model.md §3.3, issue 14) -------------------------------------
+
+R2_HEAD = (0.1, 0.05, 0.05)
+
+
+def _block(x, points, weights):
+    return np.einsum("k,ikj->ij", weights, stokeslet_tensor(x[None] - points).transpose(1, 0, 2))
+
+
+@pytest.mark.parametrize("nh", [80, 320])
+def test_curved_rule_converges_exponentially(nh):
+    """The polar-sinh rule of a curved element (the nose elements of the R_h = 2 head, the
+    most curved ones) on it (a corner, the centroid's image, an edge point), 1e-6,
+    1e-3 h, 0.1 h off it along the normal (both sides), beside the pole at 1e-2 .. 1e-5
+    off the axis: 6 nodes per panel within 5e-6 of 24 (measured <= 1.6e-6, at 0.2 h
+    beyond the nose pole at Nh = 80; <= 5e-7 elsewhere), 10 within 1e-9 (measured
+    <= 1.8e-10 there, <= 2.4e-11 elsewhere)."""
+    axes = np.array(R2_HEAD)
+    v, t = spheroid_mesh(R2_HEAD, nh)
+    targets = []
+    for pole in (11, 0):  # the nose (-a1) and the junction (+a1)
+        e = int(np.flatnonzero((t == pole).any(axis=1))[0])
+        c = v[t[e]]
+        h = np.linalg.norm(c[1] - c[0])
+        points = [c[0], project_onto_spheroid(c.mean(axis=0)[None], axes)[0],
+                  project_onto_spheroid((0.3 * c[0] + 0.7 * c[1])[None], axes)[0]]
+        for y in points:
+            normal = y / axes**2 / np.linalg.norm(y / axes**2)
+            targets += [(c, y + off * normal) for off in (0.0, 1e-6, 1e-3 * h, 0.1 * h,
+                                                         -1e-3 * h)]
+        sign = np.sign(v[pole, 0])
+        targets += [(c, v[pole] + sign * d * np.array([1.0, lat, 0.3 * lat]))
+                    for d in (1e-2, 1e-5) for lat in (0.0, 0.15, 0.3)]
+    for c, x in targets:
+        blocks = {n: _block(x, *target_rule(x, c, n, n, semi_axes=axes)) for n in (6, 10, 24)}
+        scale = np.abs(blocks[24]).max()
+        assert np.abs(blocks[6] - blocks[24]).max() < 5e-6 * scale, x
+        assert np.abs(blocks[10] - blocks[24]).max() < 1e-9 * scale, x
+
+
+def test_curved_elements_tile_the_spheroid():
+    """The regular rule's points lie on the spheroid, the areas add up to its area and the
+    divergence theorem gives its volume (to the rule's accuracy: measured 4e-8 and 2e-9
+    relative at Nh = 320); the element centroids lie just inside the surface; without
+    semi_axes the elements are the flat triangles."""
+    a1, a2, _ = R2_HEAD
+    v, t = spheroid_mesh(R2_HEAD, 320)
+    layer = SingleLayer(v, t, semi_axes=R2_HEAD)
+    level = np.sum((layer.points / np.array(R2_HEAD)) ** 2, axis=1)
+    np.testing.assert_allclose(level, 1.0, atol=1e-14)
+    e = math.sqrt(1 - (a2 / a1) ** 2)
+    area = 2 * math.pi * a2**2 * (1 + a1 / (a2 * e) * math.asin(e))
+    assert abs(layer.areas.sum() / area - 1) < 1e-6
+    normal = layer.points / np.array(R2_HEAD) ** 2
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    volume = layer.weights @ np.einsum("ij,ij->i", layer.points, normal) / 3
+    assert abs(volume / (4 / 3 * math.pi * a1 * a2 * a2) - 1) < 1e-6
+    inside = np.sum((layer.element_centroids / np.array(R2_HEAD)) ** 2, axis=1)
+    assert np.all(inside < 1)
+    assert np.all(inside > 0.98)  # measured 0.9885 .. 0.9931
+    flat = SingleLayer(v, t)
+    np.testing.assert_array_equal(flat.areas, triangle_geometry(v, t)["areas"])
+    assert layer.areas.sum() > flat.areas.sum()
+    with pytest.raises(ValueError, match="semi_axes"):
+        SingleLayer(v, t, "radon7/spheroid")
+    with pytest.raises(ValueError, match="ellipsoid"):
+        SingleLayer(v * 1.01, t, semi_axes=R2_HEAD)
+
+
+def test_single_layer_identity_on_curved_sphere(rng):
+    """Uniform traction F/(4 pi a^2) on the curved elements of a sphere is the exact
+    traction of a translating sphere: u = F/(6 pi a) on the surface (collocation points,
+    vertices, random points) and the exact flow outside (1.001 a, 1.01 a, 2 a), to the
+    quadrature's error (measured, relative to |u|: 7.4e-6 / 1.1e-5 at Nh = 80, 2.9e-7 at
+    320, 2e-8 at 1280, on / outside the surface), where the flat elements miss by 9.6 /
+    2.7 / 0.69 %."""
+    a = 0.5
+    u_sphere = FORCE / (6 * np.pi * a)
+    directions = rng.normal(size=(40, 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    for n, bound in ((80, 3e-5), (320, 2e-6)):
+        vertices, triangles = spheroid_mesh((a, a, a), n)
+        layer = SingleLayer(vertices, triangles, semi_axes=(a, a, a))
+        f = np.tile(FORCE / (4 * np.pi * a * a), (n, 1))
+        surface = np.concatenate([project_onto_spheroid(layer.centroids[::4], (a, a, a)),
+                                  vertices[::4], a * directions])
+        u = layer(surface, f) / (8 * np.pi)
+        assert np.abs(u - u_sphere).max() < bound * np.linalg.norm(u_sphere), n
+        outside = np.concatenate([1.001 * a * directions, 1.01 * a * directions,
+                                  2 * a * directions])
+        u = layer(outside, f) / (8 * np.pi)
+        exact = _translating_sphere(outside, FORCE, a)
+        assert np.abs(u - exact).max() < bound * np.linalg.norm(u_sphere), n
