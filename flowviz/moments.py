@@ -15,8 +15,10 @@ flagellum,
 
 force index first. The integrals are the flow sums' own rules
 (docs/model.md §11.2): the run's weights ``s_weight`` at the grid points, and
-the head's element rule ``head_rule`` (flowviz.quadrature.element_quadrature)
-on the piecewise-constant tractions, so that D and K are the moments of exactly
+the head's element rule ``head_rule`` (flowviz.quadrature.element_quadrature;
+on the curved elements of the spheroid ``head_semi_axes`` for the swimmer's runs,
+docs/model.md §3.3) on the piecewise-constant tractions, so that D and K are the
+moments of exactly
 the discrete sources whose far field flowviz.velocity sums. The head's element
 moments are taken once in the body frame (area A_e, first moment M1_e = int_e p dS,
 second moment M2_e = int_e p p^T dS) and rotated by R(head_angle) at each instant.

@@ -438,8 +438,9 @@ def test_curved_rule_converges_exponentially(nh):
 
 def test_curved_elements_tile_the_spheroid():
     """The regular rule's points lie on the spheroid, the areas add up to its area and the
-    divergence theorem gives its volume (to the rule's accuracy: measured 4e-8 and 2e-9
-    relative at Nh = 320); the element centroids lie just inside the surface; without
+    divergence theorem gives its volume (to the rule's accuracy: measured 2.4e-7 and
+    5.9e-7 relative at Nh = 320, 3.5e-9 and 9.3e-9 at 1280); the element centroids lie
+    just inside the surface; without
     semi_axes the elements are the flat triangles."""
     a1, a2, _ = R2_HEAD
     v, t = spheroid_mesh(R2_HEAD, 320)
@@ -455,7 +456,7 @@ def test_curved_elements_tile_the_spheroid():
     assert abs(volume / (4 / 3 * math.pi * a1 * a2 * a2) - 1) < 1e-6
     inside = np.sum((layer.element_centroids / np.array(R2_HEAD)) ** 2, axis=1)
     assert np.all(inside < 1)
-    assert np.all(inside > 0.98)  # measured 0.9885 .. 0.9931
+    assert np.all(inside > 0.98)  # measured 0.9885 .. 0.9938
     flat = SingleLayer(v, t)
     np.testing.assert_array_equal(flat.areas, triangle_geometry(v, t)["areas"])
     assert layer.areas.sum() > flat.areas.sum()
