@@ -29,7 +29,7 @@ Quadrature (docs/model.md §11.2):
   segment per (panel, level) in use, all pairs in one segmented kernel call,
   flowviz.kernels.stokeslet_sum_segments);
 - targets near the head (within NEAR_FACTOR longest edges of its bounding
-  sphere) get the whole head term from flowviz.quadrature.SingleLayer.evaluate,
+  sphere) get the whole head term from flowviz.single_layer.SingleLayer.evaluate,
   the package's one near-surface single layer (polar-sinh rule for D <
   POLAR_FACTOR h, MID_RULE for D < NEAR_FACTOR h), velocity and gradient alike.
   One SingleLayer is built in the body frame per head mesh and shared by all
@@ -492,7 +492,7 @@ def _layer_of(vertices: bytes, triangles: bytes, rule: str,
 
 
 def body_layer(inst: Instant) -> SingleLayer:
-    """The flowviz.quadrature.SingleLayer of an instant's head in the body frame.
+    """The flowviz.single_layer.SingleLayer of an instant's head in the body frame.
 
     Cached by mesh, rule and semi-axes, so that all instants of a run share one
     (its precomputed quadrature points); docs/model.md §11.2. Curved elements for

@@ -192,7 +192,7 @@ def test_no_slip_on_a_rigid_head(head1280, rng):
 
 def test_near_head_velocity_agrees_with_single_layer(rng):
     """The near-head rule of flowviz.sources (regular sum plus per-pair corrections) is
-    flowviz.quadrature.single_layer's, to round-off, on and near the surface."""
+    flowviz.single_layer.single_layer's, to round-off, on and near the surface."""
     from flowviz.quadrature import single_layer
     from sperm.hydro.mesh import spheroid_mesh
 

@@ -189,7 +189,7 @@ def free_run():
 def test_free_swimmer_is_force_and_torque_free(free_run):
     """sum_i w_i f_f + sum_e a_e f_h = 0 and the torque, with the run's own weights; the
     head's torque arms are the centroids of its curved elements (the run's head_rule,
-    flowviz.quadrature.SingleLayer.element_centroids, docs/model.md §3.3)."""
+    flowviz.single_layer.SingleLayer.element_centroids, docs/model.md §3.3)."""
     from flowviz.quadrature import SingleLayer
     from flowviz.sources import head_semi_axes
 

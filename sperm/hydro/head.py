@@ -14,19 +14,20 @@ Curved elements (default, issue 14; docs/model.md §3.3, Eqs. (3.3b)-(3.3d)):
 e_j is the radial projection P(T_j) of the mesh's flat triangle T_j onto the
 spheroid, so the elements tile the true surface exactly and the traction is
 constant on each; the integrals use the flat triangle as parameter plane
-(flowviz.quadrature.SingleLayer with ``semi_axes``). Collocation: x_i = P(c_i),
+(flowviz.single_layer.SingleLayer with ``semi_axes``). Collocation: x_i = P(c_i),
 the image of the flat centroid (``collocation``). Traction integrals (force,
 torque) are over the curved elements: areas a_j = int_{e_j} dS and torque arms
 the element centroids int_{e_j} y dS / a_j, by the head rule (the run file's
 ``head_area`` and head_rule HEAD_RULE + CURVED_SUFFIX). Against the flat
 elements (``curved=False``, the inscribed polyhedron, collocation on the
-spheroid), the no-slip error between collocation points falls 8x (from 4.5 %
-to 0.58 % of the head speed at Nh = 320 on the default head) and the
-resistance error 10-90x, for the same unknowns and the same step cost.
+spheroid), the largest no-slip error between collocation points falls from
+4.5 % to 0.6 % of the head speed at Nh = 320 on the default head (second
+order in h), and the resistance errors by 6-40x (torques) and 24-6500x
+(forces), now third order, for the same unknowns and the same step cost.
 
 A (3Nh x 3Nh, body frame: centre at the origin, major axis along e_x, junction
 at the +x pole vertex) is assembled once per mesh by
-flowviz.quadrature.SingleLayer.matrix. A uniform normal traction makes no flow
+flowviz.single_layer.SingleLayer.matrix. A uniform normal traction makes no flow
 on a closed surface, so A n ~ 0: A is deflated to A + n (a n)^T (a the areas,
 n the elements' mean unit normals; section 3.4), which is well
 conditioned and has the same solutions for velocities in the range of A up to
@@ -100,7 +101,7 @@ class HeadModel:
         A_inv its explicit inverse and A_inv32 in float32 (formed on first use)
     rule : name of the regular triangle rule (flowviz.quadrature.HEAD_RULE)
     head_rule : the run file's head_rule, rule + CURVED_SUFFIX if curved
-    layer : the flowviz.quadrature.SingleLayer of the mesh
+    layer : the flowviz.single_layer.SingleLayer of the mesh
     """
 
     def __init__(self, semi_axes, n_triangles: int, curved: bool = True) -> None:
@@ -213,7 +214,7 @@ class HeadModel:
         """int_head G(x - y) f(y) dS(y) at body-frame targets (M, 3), no 1/(8 pi mu).
 
         Accurate on the surface (collocation points, edges, vertices including the
-        junction), near it and far from it: flowviz.quadrature.SingleLayer.evaluate,
+        junction), near it and far from it: flowviz.single_layer.SingleLayer.evaluate,
         the package's one near-surface single layer (docs/model.md section 3.5);
         ``parallel=False`` for the serial kernel inside a time step.
         """
