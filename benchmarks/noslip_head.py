@@ -10,7 +10,9 @@ relative to the largest rigid speed on the head. Also the resistance against
 the exact spheroid. Methods: "flat" (the inscribed polyhedron, the former
 default), "subK" (each element replaced by its 4^K flat sub-triangles on the
 spheroid, the same traction on all: the exact curved element in the limit K ->
-inf), "curved" (the package's HeadModel, whatever it is now).
+inf), "curved" (SingleLayer with semi_axes: each triangle's radial projection on
+the spheroid, docs/pending-issue14.md), "current" (the package's HeadModel as it
+is). Results: docs/pending-issue14.md §3.
 """
 
 from __future__ import annotations

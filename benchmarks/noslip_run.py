@@ -48,21 +48,22 @@ def main():
         sets[name] = y + args.offset * normal / np.linalg.norm(normal, axis=1)[:, None]
     errors = {name: [] for name in [*sets, "near junction"]}
     worst = (0.0, None)
+    all_body = np.concatenate(list(sets.values()))
     for k in range(ds.sizes["time"]):
         rot = rotation_z(float(ds.head_angle[k]))
         junction = ds.x.values[k, 0]
+
+        def rigid_motion(body, k=k, rot=rot, junction=junction):
+            lab = ds.head_center.values[k] + body @ rot.T
+            omega = float(ds.base_angular_velocity[k])
+            return lab, ds.base_velocity.values[k] + omega * np.cross([0.0, 0.0, 1.0],
+                                                                     lab - junction)
+
+        speed = np.linalg.norm(rigid_motion(all_body)[1], axis=1).max()
         near = []
         for name, body in sets.items():
-            lab = ds.head_center.values[k] + body @ rot.T
-            rigid = ds.base_velocity.values[k] + float(ds.base_angular_velocity[k]) * np.cross(
-                [0.0, 0.0, 1.0], lab - junction)
-            speed = None
+            lab, rigid = rigid_motion(body)
             u = flowviz.velocity(ds, lab, time=float(ds.time[k])).values
-            all_body = np.concatenate(list(sets.values()))
-            all_lab = ds.head_center.values[k] + all_body @ rot.T
-            all_rigid = ds.base_velocity.values[k] + float(ds.base_angular_velocity[k]) * \
-                np.cross([0.0, 0.0, 1.0], all_lab - junction)
-            speed = np.linalg.norm(all_rigid, axis=1).max()
             err = np.linalg.norm(u - rigid, axis=1) / speed
             away = np.linalg.norm(lab - junction, axis=1) > 0.02
             errors[name].append(err[away])
