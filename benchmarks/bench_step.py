@@ -149,7 +149,8 @@ def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, **fields) -> N
         print(f"  {label} (mu_a = {mu_a:g}, period {period:.3f}): {per_beat:.2f} s per beat, "
               f"{n_acc:.0f} steps + {n_rej:.0f} rejected per beat, "
               f"{1e3 * wall / ((n_acc + n_rej) * beats):.3f} ms per solve; a "
-              f"{n_sp} x {n_mu} x {n_beats}-beat map: {projected / 3600:.2f} h on {workers} workers")
+              f"{n_sp} x {n_mu} x {n_beats}-beat map: {projected / 3600:.2f} h on {workers} "
+              f"workers")
 
 
 def main() -> None:

@@ -369,7 +369,7 @@ class RunWriter:
         self._in_shadow = self._published
 
     def _write_header(self, nc) -> None:
-        from flowviz.quadrature import HEAD_RULE
+        from flowviz.quadrature import CURVED_HEAD_RULE
         from sperm import __version__
 
         p = self.params
@@ -379,7 +379,7 @@ class RunWriter:
             nc.createDimension(dim, size if size > 0 else None)
         nc.setncatts({
             **run_attrs(
-                p.to_attrs(), head_rule=HEAD_RULE,
+                p.to_attrs(), head_rule=CURVED_HEAD_RULE,
                 title=f"sperm swimmer run, Sp = {p.Sp:g}, mu_a = {p.mu_a:g}, base {p.base}",
                 history=_history_line("created"),
                 source="sperm (chemomechanical sperm swimmer, Li et al.)",

@@ -504,7 +504,7 @@ def _records_dataset(params: Params, static: dict[str, np.ndarray], records, ext
     """In-memory Dataset with the contract's coordinates, variables and attributes."""
     import xarray as xr
 
-    from flowviz.quadrature import HEAD_RULE
+    from flowviz.quadrature import CURVED_HEAD_RULE
 
     times = np.array([t for t, _ in records], dtype=np.float64)
     data = {}
@@ -514,7 +514,7 @@ def _records_dataset(params: Params, static: dict[str, np.ndarray], records, ext
         data[var.name] = (var.dims, values, var.attrs)
     for var in STATIC:
         data[var.name] = (var.dims, static[var.name], var.attrs)
-    attrs = dict(run_attrs(params.to_attrs(), head_rule=HEAD_RULE,
+    attrs = dict(run_attrs(params.to_attrs(), head_rule=CURVED_HEAD_RULE,
                            title="sperm swimmer run (in memory)"), **extra_attrs)
     attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in attrs.items()}
     return xr.Dataset(data, coords=coordinates(times, static["s"]), attrs=attrs)

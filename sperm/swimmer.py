@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
-from flowviz.quadrature import triangle_geometry
+from flowviz.quadrature import HEAD_RULE, SingleLayer
 from sperm import dynein, flagellum
 from sperm.hydro import slender
 from sperm.hydro.coupling import HeadCoupling, JunctionRule
@@ -218,8 +218,10 @@ class Swimmer:
             self.head = None
             self.coupling = None
             self.head_vertices, self.head_triangles = spheroid_mesh(p.head_semi_axes, p.Nh)
-            geometry = triangle_geometry(self.head_vertices, self.head_triangles)
-            self.head_area, self.head_centroids = geometry["areas"], geometry["centroids"]
+            # the curved elements' areas and centroids, as for the free swimmer (HeadModel)
+            layer = SingleLayer(self.head_vertices, self.head_triangles, HEAD_RULE,
+                                p.head_semi_axes)
+            self.head_area, self.head_centroids = layer.areas, layer.element_centroids
             self._arm = self.head_centroids - self.junction
 
     def head_sources(self, xb: np.ndarray, fb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

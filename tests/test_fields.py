@@ -170,7 +170,8 @@ def test_no_slip_on_a_rigid_head(head1280, rng):
     omega_body = np.array([0.0, 0.0, 4.0])
     f_body = hm.solve(hm.rigid_velocity(u_body, omega_body))
     angle, center = 0.7, np.array([0.2, -0.1, 0.0])
-    ds = head_run(hm.vertices, hm.triangles, f_body, center=center, angle=angle)
+    ds = head_run(hm.vertices, hm.triangles, f_body, center=center, angle=angle,
+                  head_rule=hm.head_rule, head_semi_axes=hm.semi_axes)
     tri = hm.triangles
     pick = lambda n, k: rng.choice(n, k, replace=False)  # noqa: E731
     e = pick(tri.shape[0], 25)
@@ -191,7 +192,7 @@ def test_no_slip_on_a_rigid_head(head1280, rng):
 
 def test_near_head_velocity_agrees_with_single_layer(rng):
     """The near-head rule of flowviz.sources (regular sum plus per-pair corrections) is
-    flowviz.quadrature.single_layer's, to round-off, on and near the surface."""
+    flowviz.single_layer.single_layer's, to round-off, on and near the surface."""
     from flowviz.quadrature import single_layer
     from sperm.hydro.mesh import spheroid_mesh
 

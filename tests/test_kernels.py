@@ -396,7 +396,8 @@ def test_the_double_kernel_is_measured_once_and_cached(fresh_choice, monkeypatch
 
     monkeypatch.setattr(fresh_choice, "measure_double_kernels", fake_measure)
     assert fresh_choice.double_kernel() == "exact"
-    assert fresh_choice.double_kernel() == "exact" and len(calls) == 1
+    assert fresh_choice.double_kernel() == "exact"
+    assert len(calls) == 1
     cached = json.loads(fresh_choice._cache_file().read_text())
     assert cached[fresh_choice._cpu_key()]["kernel"] == "exact"
     monkeypatch.setattr(fresh_choice, "_chosen", {})

@@ -21,8 +21,8 @@ import numpy as np
 
 __all__ = [
     "CONCAVITY_TOL",
-    "STANDING_WAVE_NUMBER",
     "MODE_ROTATION_MAX",
+    "STANDING_WAVE_NUMBER",
     "TRACKED_POINTS",
     "HeadPath",
     "Wave",
