@@ -53,8 +53,8 @@ import math
 import numpy as np
 from numba import njit
 
-from flowviz import checks
-from flowviz.kernels import check_points
+from flowviz.base import checks
+from flowviz.base.kernels import check_points
 
 __all__ = [
     "CURVED_HEAD_RULE",

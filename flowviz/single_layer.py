@@ -19,16 +19,17 @@ import itertools
 
 import numpy as np
 import scipy.sparse
-from numba import njit, prange
+from numba import njit
 
-from flowviz import checks
 from flowviz import quadrature as _quadrature
-from flowviz.kernels import (
+from flowviz.base import checks
+from flowviz.base.kernels import (
     PAD,
     block_into,
     check_points,
     finish_block,
     kernel_frame,
+    serial_and_parallel,
     stokeslet_gradient_sum,
     stokeslet_gradient_sum_segments,
     stokeslet_matrix,
@@ -70,7 +71,8 @@ def _is_near(x, i, centroids, edges, e, factor):
 
 
 def _near_pair_loop(target_range):
-    """_near_pair_kernel compiled with ``target_range`` = range (serial) or prange."""
+    """The near-pair search with ``target_range`` = range (serial) or prange
+    (flowviz.base.kernels.serial_and_parallel compiles both)."""
 
     def near_pair_kernel(x, centroids, edges, center, reach, factor):
         """(target, element) pairs with D = |x - centroid| < factor h, sorted by target, and D / h.
@@ -121,14 +123,13 @@ def _near_pair_loop(target_range):
                         k += 1
         return pair_target, pair_element, ratio
 
-    return njit(cache=True, error_model="numpy", parallel=target_range is prange)(
-        near_pair_kernel)
+    return near_pair_kernel
 
 
 #: _NEAR_PAIRS[parallel]: numba threads pay off from this many targets (flow fields);
 #: the swimmer's per-step searches (~100 targets) stay serial, since a parallel region
 #: inside every step costs wake-ups and, on a loaded machine, waits for descheduled threads
-_NEAR_PAIRS = {False: _near_pair_loop(range), True: _near_pair_loop(prange)}
+_NEAR_PAIRS = serial_and_parallel(_near_pair_loop)
 PARALLEL_MIN_TARGETS = 4096
 
 
@@ -215,7 +216,8 @@ def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners
 
 def _correction_loop(target_range):
     """The loop of SingleLayer.evaluate's near-pair corrections over near targets,
-    compiled with ``target_range`` = range (serial) or prange (numba threads): target
+    with ``target_range`` = range (serial) or prange (numba threads; compiled by
+    flowviz.base.kernels.serial_and_parallel): target
     j = targets[j] with pairs starts[j]:starts[j + 1] sums over its _target_sources,
     its velocity into velocity[j] (flowviz.kernels.block_sum) or, with ``gradient``,
     its gradient into grad[j] (block_gradient); t holds the targets in the kernels'
@@ -235,10 +237,10 @@ def _correction_loop(target_range):
                                 centre, scale, pad, axes)
             block_into(gradient, velocity, grad, j, t[j], s, single)
 
-    return njit(cache=True, error_model="numpy", parallel=target_range is prange)(corrections)
+    return corrections
 
 
-_CORRECTIONS = {False: _correction_loop(range), True: _correction_loop(prange)}
+_CORRECTIONS = serial_and_parallel(_correction_loop)
 """_CORRECTIONS[parallel]: the compiled near-pair correction loop."""
 
 
