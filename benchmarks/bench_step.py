@@ -36,6 +36,7 @@ from flowviz.quadrature import HEAD_RULE, triangle_rule
 from sperm import Params
 from sperm.hydro import slender
 from sperm.hydro.coupling import _matvec
+from sperm.params import LAG_INTERVAL_DEFAULT
 from sperm.simulation import Simulation, SimulationError
 
 
@@ -77,8 +78,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
         "kinetics (implicit motors)": lambda: sw._motor_rate(n_plus, 1, sol.phi_dot, 1e-3),
     }
     t_step = _best(sim.stepper.step, max(3, steps // 3))
-    multirate = Simulation(p.replace(lag_interval=Params(Sp=4, mu_a=0).lag_interval),
-                           progress=False)
+    multirate = Simulation(p.replace(lag_interval=LAG_INTERVAL_DEFAULT), progress=False)
     multirate.run(50 * p.dt)
     t_multirate = _best(multirate.stepper.step, max(3, steps // 3))
     print(f"\nNf = {nf}, Nh = {nh}: {1e3 * t_step:.3f} ms per step with u^d, "

@@ -553,11 +553,14 @@ def _segment(b, packed, k):
 
 def _target_loops(target_range):
     """The loops over targets (serial_and_parallel), with ``target_range`` = range
-    (serial) or prange (numba threads). t (M, 3) and s (6, N) (see _prepare) are in the
-    kernel's precision; in single precision, a target flagged by the kernel (a nonzero
-    |r|^2 below 1e-36) is recomputed by the exact double kernel from t64, s64; out is
-    float64. The segmented loops give target i only the sources of its segment segment[i]
-    of the packed buffers b, b64 (see _pack_segments)."""
+    (serial) or prange (numba threads). Each loop names its per-target kernel as a
+    global: loops built by a factory over kernels passed in are not cached by numba
+    (measured: 2.6 s of compilation in every process instead of a 0.75 s load), so the
+    estimate's and the exact double loops are written out. t (M, 3) and s (6, N) (see
+    _prepare) are in the kernel's precision; in single precision, a target flagged by the
+    kernel (a nonzero |r|^2 below 1e-36) is recomputed by the exact double kernel from
+    t64, s64; out is float64. The segmented loops give target i only the sources of its
+    segment segment[i] of the packed buffers b, b64 (see _pack_segments)."""
 
     def sum_f64(t, s, out):
         for i in target_range(t.shape[0]):
