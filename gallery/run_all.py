@@ -27,6 +27,7 @@ SCRIPTS = (
     "plot_flow_instantaneous.py",
     "plot_flow_mean_decay.py",
     "plot_multipoles.py",
+    "plot_clamped_peer.py",
 )
 
 

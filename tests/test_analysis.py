@@ -13,7 +13,13 @@ from scipy.integrate import quad
 
 from flowviz.base.contract import RunFileError
 from sperm.analysis import analyze, analyze_run
-from sperm.analysis.beat import TRACKED_POINTS, head_path, mode_from_concavity, travelling_wave
+from sperm.analysis.beat import (
+    TRACKED_POINTS,
+    head_path,
+    mode_from_concavity,
+    travelling_wave,
+    wave_amplitude,
+)
 from sperm.analysis.energy import energy_budget, head_axial_drag, swimming_efficiency
 from sperm.analysis.metrics import tracked_path
 from sperm.analysis.pca import curvature_pca
@@ -209,6 +215,25 @@ def test_tethered_head_uses_its_axis():
     assert hp.amplitude == pytest.approx(0.04 * math.cos(0.1), rel=1e-3)
     assert math.isnan(hp.concavity)
     assert math.isnan(hp.mode)
+
+
+def test_wave_amplitude_is_the_half_width_of_the_envelope_at_its_widest():
+    """A wave y = E(s) sin(k s - w t) with the envelope E(s) = a sin(pi s) (widest, a, at
+    s = 1/2; zero at both ends), on a cell swimming along -e_x at SPEED: the wave
+    amplitude is a, to the sampling of s and t; the tip's path has no amplitude."""
+    t = T_RUN
+    s = np.linspace(0.0, 1.0, 201)
+    w, k, a = 2 * np.pi / PERIOD, 2 * np.pi, 0.07
+    x = np.zeros((t.size, s.size, 3))
+    x[:, :, 0] = s[None, :] - SPEED * t[:, None]
+    x[:, :, 1] = a * np.sin(np.pi * s)[None, :] * np.sin(k * s[None, :] - w * t[:, None])
+    edges = t[-1] - PERIOD * np.arange(6, -1, -1)
+    assert wave_amplitude(t, x, edges, np.array([-1.0, 0.0])) == pytest.approx(a, rel=2e-3)
+    tip = tracked_path(x, x[:, 0], np.zeros(t.size), (0.1, 0.05, 0.05), "tip")
+    np.testing.assert_allclose(tip, x[:, -1])
+    assert head_path(t, tip, edges).amplitude < 1e-12
+    with pytest.raises(ValueError, match="x must have shape"):
+        wave_amplitude(t, x[:, :, 0], edges, np.array([-1.0, 0.0]))
 
 
 # -- wave direction ------------------------------------------------------------------------

@@ -27,6 +27,7 @@ IMAGES = {
     "plot_flow_mean_decay.py": "flow_mean_decay",
     "plot_multipoles.py": "multipoles",
     "plot_hysteresis.py": "hysteresis",
+    "plot_clamped_peer.py": "clamped_peer",
 }
 
 

@@ -10,6 +10,9 @@ tests/conftest.py, written once per session into a temporary directory.
 
 from __future__ import annotations
 
+import itertools
+from pathlib import Path
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -19,6 +22,7 @@ import sperm
 from flowviz.base.contract import check_run
 from flowviz.grids import rotation_z
 from sperm import Params
+from sperm.analysis import analyze_run
 from sperm.analysis.stability import dominant_eigenvalue, hopf_threshold
 from sperm.hydro.mesh import project_onto_spheroid
 
@@ -134,6 +138,15 @@ def test_tethered_flagellum_beats_without_swimming(beating_tethered_run):
         tip_speed = np.mean(np.linalg.norm(np.diff(tip, axis=0), axis=1) / np.diff(t[window]))
     assert tip_speed > 0.1  # measured 0.215 L/tau0
     assert a["speed"] < 1e-6 * tip_speed, (a["speed"], tip_speed)
+    # its amplitude is the tip's (--track tip): the range of the tip's transverse
+    # displacement, at most twice the wave amplitude (the envelope's widest half-range)
+    assert a["amplitude"] < 1e-12
+    at_tip = sperm.analyze(ds, track="tip")
+    edges = analyze_run(ds).beat.beat_edges
+    tip_y = ds.x.values[:, -1, 1]  # clamped along e_x at the origin: transverse = y
+    ranges = [np.ptp(tip_y[(t >= a) & (t <= b)]) for a, b in itertools.pairwise(edges)]
+    assert at_tip["amplitude"] == pytest.approx(np.mean(ranges), rel=0.01)
+    assert at_tip["amplitude"] <= 2 * a["wave_amplitude"] * (1 + 1e-12)
 
 
 def test_low_activity_beat_and_energy_budget(low_activity_run):
@@ -195,6 +208,64 @@ def test_mode_two_rotates_the_head_less_than_mode_one(free_beat, mode_two_run):
     assert two["head_rotation"] < 0.7 * one["head_rotation"], (two["head_rotation"],
                                                                one["head_rotation"])
     assert two["wave_number"] > one["wave_number"]
+
+
+# -- 2b. the tethered filament against its peer (Chakrabarti & Saintillan 2019, Fig. 5) ------
+#: the 2019 article's filament: a / L = 200 nm / 50 um, mu = 100, zeta = 0.3, eta = 0.14,
+#: fbar = 2, no motor diffusion, clamped base, no head
+PEER_2019 = Params(Sp=1.0, mu_a=1000.0, base="clamped", zeta=0.3, D=0.0, epsilon=0.004,
+                   Nf=61, Nh=80)
+#: its Fig. 5 digitised (gallery/data/published_2019_fig5.csv)
+PEER_2019_CSV = Path(__file__).resolve().parents[1] / "gallery" / "data" / "published_2019_fig5.csv"
+
+
+def sp_from_2019(sp_2019: float, params: Params) -> float:
+    """The package's Sp of the 2019 article's Sp: its Sp^4 multiplies xi_perp in the normal
+    force balance (its Eq. (29)), the package's includes it (docs/model.md §15.7)."""
+    return sp_2019 * params.xi_perp ** 0.25
+
+
+@pytest.fixture(scope="module")
+def peer_2019_runs(tmp_path_factory):
+    """Tethered runs at the 2019 Sp = 9, mu_a = 5000 (below its jump) and 8000 (above)."""
+    out = tmp_path_factory.mktemp("peer2019")
+    sp = sp_from_2019(9.0, PEER_2019)
+    runs = {}
+    for mu_a in (5000.0, 8000.0):
+        path = out / f"clamped_{mu_a:.0f}.nc"
+        sperm.simulate(PEER_2019.replace(Sp=sp, mu_a=mu_a), 30.0, path, progress=False)
+        runs[mu_a] = sperm.analyze(path, transient=15.0, tau0=0.05)
+    return runs
+
+
+def test_tethered_filament_reproduces_the_2019_peer_and_its_jump(peer_2019_runs):
+    """The authors' earlier code (Chakrabarti & Saintillan, Phys. Rev. Fluids 4, 043102,
+    Fig. 5, Sp = 9): below the jump retrograde waves of large amplitude, above it
+    anterograde waves of a smaller amplitude at a higher frequency. The package's
+    tethered filament at the same parameters gives the frequency to 3 % and the wave
+    amplitude (half the widest range of the transverse displacement along the
+    filament, sperm.analysis.beat.wave_amplitude) to 10 % (the reading error of the
+    figure is about 0.1 Hz and 0.004 L; measured at Nf = 61: 9.37 / 9.78 Hz against
+    9.30 / 9.85, amplitude 0.170 / 0.114 against 0.180 / 0.107; docs/model.md §15.7).
+    """
+    import csv
+
+    with open(PEER_2019_CSV) as fh:
+        rows = [r for r in csv.DictReader(line for line in fh if not line.startswith("#"))
+                if float(r["Sp_2019"]) == 9.0]
+    peer = {float(r["mu_a"]): (float(r["A"]), float(r["f_Hz"]), r["branch"]) for r in rows}
+    for mu_a, a in peer_2019_runs.items():
+        amplitude, f_hz, branch = peer[mu_a]
+        assert a["oscillating"], a["reason"]
+        assert a["wave_direction"] == {"retrograde": "tip-to-base",
+                                       "anterograde": "base-to-tip"}[branch], (mu_a, a)
+        assert abs(a["frequency_hz"] / f_hz - 1) < 0.03, (mu_a, a["frequency_hz"], f_hz)
+        assert abs(a["wave_amplitude"] / amplitude - 1) < 0.10, (mu_a, a["wave_amplitude"],
+                                                                 amplitude)
+    below, above = peer_2019_runs[5000.0], peer_2019_runs[8000.0]
+    # the jump: the amplitude falls although mu_a grew, and the frequency rises
+    assert above["wave_amplitude"] < 0.8 * below["wave_amplitude"]
+    assert above["frequency_hz"] > below["frequency_hz"]
 
 
 @pytest.mark.xfail(strict=False, reason="measured 0.885 (mu_a = 5820, Nf = 61..241) and "

@@ -29,6 +29,7 @@ __all__ = [
     "head_path",
     "mode_from_concavity",
     "travelling_wave",
+    "wave_amplitude",
 ]
 
 #: |concavity| below this (relative bulge of the half-beat arcs) leaves the mode undefined
@@ -37,10 +38,11 @@ CONCAVITY_TOL = 1e-3
 #: its path is no crescent (docs/model.md §10.5; the cells at Sp >= 8 and high mu_a of
 #: the stored maps, which turn by 3.5-3.9 rad and hardly swim)
 MODE_ROTATION_MAX = math.pi
-#: points of the head whose path the analyses follow: the junction x(s = 0) (the
+#: points of the cell whose path the analyses follow: the junction x(s = 0) (the
 #: published article's "head trajectory", and the default), the centre of the
-#: spheroid, and its nose (the pole opposite the junction)
-TRACKED_POINTS = ("junction", "center", "nose")
+#: spheroid, its nose (the pole opposite the junction), and the distal tip x(s = 1)
+#: (the amplitude of a tethered filament, whose junction does not move)
+TRACKED_POINTS = ("junction", "center", "nose", "tip")
 #: |mean phase lag per unit length| (rad / L) below which the wave counts as standing
 STANDING_WAVE_NUMBER = 0.5
 
@@ -275,6 +277,46 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
         mode=mode_from_concavity(concavity, stderr, rotation),
         head_rotation=rotation,
     )
+
+
+def wave_amplitude(t, x, beat_edges, e_par) -> float:
+    """Amplitude a of the flagellar wave: half the largest range, over the flagellum, of the
+    transverse displacement within a beat (docs/model.md §10.4).
+
+    With y(s, t) = x(s, t) . (e_z x e_par),
+
+        a_k = max over s of [max over beat k of y - min over beat k of y] / 2,
+        a = (1/n) sum_k a_k.
+
+    For a tethered filament this is the envelope's half-width at its widest point,
+    the "A/L" of the clamped-filament article (Chakrabarti & Saintillan 2019, Fig. 5;
+    §15.7). It is half a range, where the head amplitude A of :func:`head_path` is a
+    whole range (the 2023 article's definitions).
+
+    Parameters
+    ----------
+    t : (n,) array
+        Sample times.
+    x : (n, Nf, 2 or 3) array
+        Centreline positions.
+    beat_edges : (m + 1,) array
+        Times of the edges of m >= 1 whole beats.
+    e_par : (2,) array
+        Unit mean swimming direction (HeadPath.direction; the head axis of a tethered
+        cell).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    edges = np.asarray(beat_edges, dtype=np.float64)
+    if x.ndim != 3 or x.shape[0] != t.size or x.shape[2] not in (2, 3):
+        raise ValueError(f"x must have shape (len(t), Nf, 2 or 3), got {x.shape}")
+    e_perp = np.array([-e_par[1], e_par[0]], dtype=np.float64)
+    y = x[:, :, :2] @ e_perp
+    halves = []
+    for a, b in itertools.pairwise(edges):
+        yy = _window_samples(t, y, a, b)[1]
+        halves.append(float(np.max(yy.max(axis=0) - yy.min(axis=0))) / 2)
+    return float(np.mean(halves))
 
 
 def travelling_wave(t, kappa, s, period: float, t0: float, t1: float) -> Wave:

@@ -19,7 +19,14 @@ import numpy as np
 from flowviz.base import checks
 from flowviz.base.contract import RunFileError, check_run
 from flowviz.base.periodic import Periodicity, periodicity
-from sperm.analysis.beat import TRACKED_POINTS, HeadPath, Wave, head_path, travelling_wave
+from sperm.analysis.beat import (
+    TRACKED_POINTS,
+    HeadPath,
+    Wave,
+    head_path,
+    travelling_wave,
+    wave_amplitude,
+)
 from sperm.analysis.energy import (
     EnergyBudget,
     energy_budget,
@@ -65,6 +72,9 @@ class RunAnalysis:
     #: the junction's path, from which the mode is read (the same object as
     #: ``head`` when track = "junction")
     junction: HeadPath | None = None
+    #: amplitude of the flagellar wave (half the widest range along the flagellum,
+    #: sperm.analysis.beat.wave_amplitude), NaN when it does not oscillate
+    wave_amplitude: float = math.nan
 
     @property
     def mode(self) -> float:
@@ -98,6 +108,7 @@ class RunAnalysis:
             "t_end": float(b.t_end),
             "amplitude": h.amplitude if h else nan,
             "amplitude_max": h.amplitude_max if h else nan,
+            "wave_amplitude": self.wave_amplitude,
             "speed": h.speed if h else nan,
             "wave_direction": w.direction if w else "none",
             "wave_number": w.wave_number if w else nan,
@@ -139,12 +150,12 @@ def _attr(ds, name: str, source: str):
 
 
 def tracked_path(x, head_center, head_angle, semi_axes, track: str) -> np.ndarray:
-    """Path of the tracked point of the head (docs/model.md §10.5).
+    """Path of the tracked point of the cell (docs/model.md §10.4-10.5).
 
     Parameters
     ----------
     x : (n, Nf, 3) float array
-        Centreline positions; the junction is x[:, 0].
+        Centreline positions; the junction is x[:, 0], the distal tip x[:, -1].
     head_center : (n, 3) float array
     head_angle : (n,) float array
         Angle of the head's major axis with e_x; the junction sits at the +a1
@@ -152,7 +163,7 @@ def tracked_path(x, head_center, head_angle, semi_axes, track: str) -> np.ndarra
     semi_axes : sequence of 3 floats
         The head's semi-axes (a1 first).
     track : str
-        One of TRACKED_POINTS: "junction", "center" or "nose".
+        One of TRACKED_POINTS: "junction", "center", "nose" or "tip".
 
     Returns
     -------
@@ -160,6 +171,8 @@ def tracked_path(x, head_center, head_angle, semi_axes, track: str) -> np.ndarra
     """
     if track == "junction":
         return np.asarray(x)[:, 0, :]
+    if track == "tip":
+        return np.asarray(x)[:, -1, :]
     if track == "center":
         return np.asarray(head_center)
     if track == "nose":
@@ -259,7 +272,9 @@ def analyze_run(
         t, arrays["bending_energy"], arrays["active_power"], arrays["dissipation"], edges,
         **works,
     )
-    return RunAnalysis(beat, float(tau0), head, wave, pca, energy, head_drag, track, junction)
+    amplitude = wave_amplitude(t, arrays["x"], edges, junction.direction)
+    return RunAnalysis(beat, float(tau0), head, wave, pca, energy, head_drag, track, junction,
+                       amplitude)
 
 
 def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = None,
@@ -282,7 +297,9 @@ def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = Non
     dict
         oscillating (bool), reason (str), period, frequency (1/tau0 units),
         frequency_hz, tau0 (s), n_beats, t_start, t_end (the whole beats analysed),
-        amplitude, amplitude_max, speed, wave_direction (str), wave_number, mode
+        amplitude, amplitude_max (the tracked point's range across the path),
+        wave_amplitude (half the widest range along the flagellum), speed,
+        wave_direction (str), wave_number, mode
         (1.0, 2.0 or NaN, from the junction's path), concavity, concavity_stderr,
         head_rotation (range of the head angle over a beat, rad), track (the
         point whose path gives amplitude, speed and concavity), pca_variance

@@ -87,7 +87,8 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument(
         "--track", choices=TRACKED_POINTS, default=TRACKED_POINTS[0],
-        help="point of the head whose path gives amplitude, speed and concavity (default "
-        "junction, the article's head trajectory; the mode is always read from the junction)",
+        help="point whose path gives amplitude, speed and concavity (default junction, the "
+        "article's head trajectory; tip for a tethered filament, whose junction does not "
+        "move; the mode is always read from the junction)",
     )
     p.set_defaults(func=_run)

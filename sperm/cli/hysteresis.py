@@ -57,7 +57,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--from", dest="origin", default=None, metavar="FILE[:TIME]",
                    help="the first point starts from this record (default: rest)")
     p.add_argument("--track", default=None,
-                   help="the point of the head whose path is analysed (sperm analyze --track)")
+                   help="the point whose path is analysed (sperm analyze --track)")
     p.add_argument("--json", action="store_true", help="print the loop table as JSON")
     add_cluster_options(p)
     add_param_options(p)
