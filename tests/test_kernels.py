@@ -22,6 +22,7 @@ from flowviz.base.kernels import (
     stokeslet_gradient_sum_segments,
     stokeslet_matrix,
     stokeslet_sum,
+    stokeslet_sum3,
     stokeslet_sum_segments,
     stokeslet_tensor,
 )
@@ -211,6 +212,34 @@ def test_homogeneity_and_extreme_separations(rng, precision):
     np.testing.assert_allclose(stokeslet_sum(x0, y0, f0), reference_sum(x0, y0, f0), rtol=1e-12)
 
 
+@pytest.mark.parametrize("parallel", [False, True])
+def test_three_field_sum_matches_numpy_and_the_single_sums(rng, parallel):
+    """stokeslet_sum3: each of its three fields is the numpy reference (1e-12) and
+    stokeslet_sum of that field to rounding, also in the exact fallback (a pair at
+    |r|^2 = 1e-40) and for coordinates scaled beyond 2^50."""
+    x, y, f = random_problem(rng)
+    fields = np.stack([f, rng.standard_normal(f.shape), rng.standard_normal(f.shape)])
+    u3 = stokeslet_sum3(x, y, fields, parallel=parallel)
+    assert u3.shape == (3, x.shape[0], 3)
+    for k in range(3):
+        assert relative_error(u3[k], reference_sum(x, y, fields[k])) < TOLERANCE["double"]
+        single = stokeslet_sum(x, y, fields[k], parallel=parallel)
+        assert relative_error(u3[k], single) < 1e-15
+    big = 2.0**60
+    assert relative_error(big * stokeslet_sum3(big * x, big * y, fields, parallel=parallel),
+                          u3) < TOLERANCE["double"]
+    x0 = np.array([[1e-20, 0.0, 0.0], [0.3, 0.2, 0.1]])
+    y0 = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    u0 = stokeslet_sum3(x0, y0, fields[:, :2], parallel=parallel)
+    for k in range(3):
+        np.testing.assert_allclose(u0[k], reference_sum(x0, y0, fields[k, :2]), rtol=1e-12)
+    assert np.array_equal(stokeslet_sum3(x, y[:0], fields[:, :0]), np.zeros((3, x.shape[0], 3)))
+    with pytest.raises(ValueError, match="forces"):
+        stokeslet_sum3(x, y, fields[:2])
+    with pytest.raises(ValueError, match="forces"):
+        stokeslet_sum3(x, y, fields[:, :-1])
+
+
 def test_empty_inputs_give_zeros(rng):
     x, y, f = random_problem(rng, m=5, n=4, coincide=0)
     assert np.array_equal(stokeslet_sum(x, y[:0], f[:0]), np.zeros((5, 3)))
@@ -318,7 +347,7 @@ def test_reference_comparison_without_jit():
         import numba
         assert numba.config.DISABLE_JIT
         from flowviz.base.kernels import (stokeslet_gradient_sum, stokeslet_matrix,
-                                     stokeslet_sum)
+                                     stokeslet_sum, stokeslet_sum3)
         from tests.test_kernels import (TOLERANCE, random_problem, reference_gradient,
                                         reference_sum, relative_error)
         rng = np.random.default_rng(7)
@@ -331,6 +360,9 @@ def test_reference_comparison_without_jit():
                 assert relative_error(u, ref) < TOLERANCE[precision], (precision, parallel)
                 assert relative_error(g, gref) < TOLERANCE[precision], (precision, parallel)
         assert relative_error(stokeslet_matrix(x, y) @ f.ravel(), ref.ravel()) < 1e-13
+        for parallel in (False, True):
+            u3 = stokeslet_sum3(x, y, np.stack([f, 2 * f, -f]), parallel=parallel)
+            assert relative_error(u3, np.stack([ref, 2 * ref, -ref])) < 1e-12
         x0 = np.array([[1e-20, 0.0, 0.0]])
         assert relative_error(stokeslet_sum(x0, y, f), reference_sum(x0, y, f)) < 1e-12
         print("ok")
@@ -373,6 +405,10 @@ def test_both_double_kernels_match_the_reference(rng, fresh_choice, monkeypatch,
                               reference_sum(x, y, f)) < TOLERANCE["double"]
         assert relative_error(stokeslet_gradient_sum(x, y, f, parallel=parallel),
                               reference_gradient(x, y, f)) < TOLERANCE["double"]
+        fields = np.stack([f, rng.standard_normal(f.shape), rng.standard_normal(f.shape)])
+        u3 = stokeslet_sum3(x, y, fields, parallel=parallel)
+        for k in range(3):
+            assert relative_error(u3[k], reference_sum(x, y, fields[k])) < TOLERANCE["double"]
         x, y, f, offsets = segmented_problem(rng)
         u = stokeslet_sum_segments(x, y, f, offsets, parallel=parallel)
         for i in range(0, x.shape[0], 7):

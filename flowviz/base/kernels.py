@@ -52,6 +52,7 @@ __all__ = [
     "stokeslet_gradient_sum_segments",
     "stokeslet_matrix",
     "stokeslet_sum",
+    "stokeslet_sum3",
     "stokeslet_sum_segments",
     "stokeslet_tensor",
 ]
@@ -265,6 +266,90 @@ def _target_sum_f32(x0, x1, x2, s):
         u1 += s[4, j] * inv + r1 * rf
         u2 += s[5, j] * inv + r2 * rf
     return u0, u1, u2, n_small > 0
+
+
+@njit(**_JIT)
+def _target_sum3_exact(x0, x1, x2, s):
+    """Exact double-precision sums of three force fields at the same sources, at one
+    target x: u_k = sum_j G(x - y_j) f_k,j for k = 0, 1, 2, sharing r, 1/|r| and
+    1/|r|^3 between the fields. s (12, N) holds the rows (y_x, y_y, y_z, f_0,x, f_0,y,
+    f_0,z, f_1,x, ..., f_2,z); returns (u_0,x, u_0,y, u_0,z, u_1,x, ..., u_2,z).
+    Per field the arithmetic of _target_sum_exact."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    for j in range(s.shape[1]):
+        r0 = x0 - s[0, j]
+        r1 = x1 - s[1, j]
+        r2 = x2 - s[2, j]
+        d2 = r0 * r0 + r1 * r1 + r2 * r2
+        coincident = d2 == 0.0
+        inv = 1.0 / np.sqrt(1.0 if coincident else d2)
+        inv = 0.0 if coincident else inv
+        inv3 = inv * inv * inv
+        ra = (r0 * s[3, j] + r1 * s[4, j] + r2 * s[5, j]) * inv3
+        rb = (r0 * s[6, j] + r1 * s[7, j] + r2 * s[8, j]) * inv3
+        rc = (r0 * s[9, j] + r1 * s[10, j] + r2 * s[11, j]) * inv3
+        a0 += s[3, j] * inv + r0 * ra
+        a1 += s[4, j] * inv + r1 * ra
+        a2 += s[5, j] * inv + r2 * ra
+        b0 += s[6, j] * inv + r0 * rb
+        b1 += s[7, j] * inv + r1 * rb
+        b2 += s[8, j] * inv + r2 * rb
+        c0 += s[9, j] * inv + r0 * rc
+        c1 += s[10, j] * inv + r1 * rc
+        c2 += s[11, j] * inv + r2 * rc
+    return a0, a1, a2, b0, b1, b2, c0, c1, c2
+
+
+@njit(**_JIT)
+def _target_sum3_f64(x0, x1, x2, s):
+    """_target_sum3_exact with 1/|r| from _rsqrt_f64 (the arithmetic of _target_sum_f64
+    per field); recomputed by _target_sum3_exact if a nonzero |r|^2 lies outside
+    [1e-36, infinity)."""
+    _wide_vectors()
+    _raw_rsqrt_estimate()
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    n_small = 0.0
+    for j in range(s.shape[1]):
+        r0 = x0 - s[0, j]
+        r1 = x1 - s[1, j]
+        r2 = x2 - s[2, j]
+        d2 = r0 * r0 + r1 * r1 + r2 * r2
+        coincident = d2 == 0.0
+        d2 = 1.0 if coincident else d2
+        n_small += 1.0 if d2 < _D2_MIN else 0.0
+        inv = 0.0 if coincident else _rsqrt_f64(d2)
+        inv3 = inv * inv * inv
+        ra = (r0 * s[3, j] + r1 * s[4, j] + r2 * s[5, j]) * inv3
+        rb = (r0 * s[6, j] + r1 * s[7, j] + r2 * s[8, j]) * inv3
+        rc = (r0 * s[9, j] + r1 * s[10, j] + r2 * s[11, j]) * inv3
+        a0 += s[3, j] * inv + r0 * ra
+        a1 += s[4, j] * inv + r1 * ra
+        a2 += s[5, j] * inv + r2 * ra
+        b0 += s[6, j] * inv + r0 * rb
+        b1 += s[7, j] * inv + r1 * rb
+        b2 += s[8, j] * inv + r2 * rb
+        c0 += s[9, j] * inv + r0 * rc
+        c1 += s[10, j] * inv + r1 * rc
+        c2 += s[11, j] * inv + r2 * rc
+    if n_small > 0:
+        return _target_sum3_exact(x0, x1, x2, s)
+    return a0, a1, a2, b0, b1, b2, c0, c1, c2
 
 
 @njit(**_JIT)
@@ -581,6 +666,22 @@ def _target_loops(target_range):
             u = _target_sum_exact(t[i, 0], t[i, 1], t[i, 2], s)
             out[i, 0], out[i, 1], out[i, 2] = u
 
+    def sum3_f64(t, s, out):
+        for i in target_range(t.shape[0]):
+            u = _target_sum3_f64(t[i, 0], t[i, 1], t[i, 2], s)
+            for k in range(3):
+                out[k, i, 0] = u[3 * k]
+                out[k, i, 1] = u[3 * k + 1]
+                out[k, i, 2] = u[3 * k + 2]
+
+    def sum3_exact(t, s, out):
+        for i in target_range(t.shape[0]):
+            u = _target_sum3_exact(t[i, 0], t[i, 1], t[i, 2], s)
+            for k in range(3):
+                out[k, i, 0] = u[3 * k]
+                out[k, i, 1] = u[3 * k + 1]
+                out[k, i, 2] = u[3 * k + 2]
+
     def gradient_f64(t, s, out):
         for i in target_range(t.shape[0]):
             g = _target_gradient_f64(t[i, 0], t[i, 1], t[i, 2], s)
@@ -644,6 +745,8 @@ def _target_loops(target_range):
         ("sum", "estimate"): sum_f64,
         ("sum", "exact"): sum_exact,
         ("sum", "single"): sum_f32,
+        ("sum3", "estimate"): sum3_f64,
+        ("sum3", "exact"): sum3_exact,
         ("gradient", "estimate"): gradient_f64,
         ("gradient", "exact"): gradient_exact,
         ("gradient", "single"): gradient_f32,
@@ -898,6 +1001,62 @@ def stokeslet_sum(
         loop(t, s, out)
     else:
         loop(t, s, t64, s64, out)
+    return out if scale == 1.0 else scale * out
+
+
+def stokeslet_sum3(
+    targets: np.ndarray,
+    points: np.ndarray,
+    forces: np.ndarray,
+    parallel: bool = True,
+) -> np.ndarray:
+    """Three Stokeslet sums at the same sources and targets in one pass, double precision:
+    u_k,i = sum_j G(x_i - y_j) f_k,j for k = 0, 1, 2 (docs/model.md §2.3).
+
+    Each pair's r, 1/|r| and 1/|r|^3 serve the three force fields, so the three sums
+    cost about 1.5 of :func:`stokeslet_sum` (for the head's three border-row
+    functionals of the swimmer, docs/model.md §7.3). Per field the arithmetic of
+    stokeslet_sum in double precision with the kernel of :func:`double_kernel`
+    (agreement to rounding); coincident pairs are skipped.
+
+    Parameters
+    ----------
+    targets : (M, 3) float array
+    points : (N, 3) float array
+    forces : (3, N, 3) float array
+        The three force fields f_k at the points.
+    parallel : bool, optional
+        As for :func:`stokeslet_sum`.
+
+    Returns
+    -------
+    (3, M, 3) float64 array
+        u_k,i.
+
+    Raises
+    ------
+    ValueError
+        As for :func:`stokeslet_sum`; forces not of shape (3, N, 3).
+    """
+    f = np.asarray(forces)
+    if f.ndim != 3 or f.shape[0] != 3:
+        raise ValueError(f"forces must have shape (3, n, 3), got {f.shape}")
+    x, x_extent, y, y_extent, f0 = _validate(targets, points, f[0], "double", parallel)
+    fields = [f0, *(check_points("forces", fk) for fk in f[1:])]
+    n = y.shape[0]
+    out = np.zeros((3, x.shape[0], 3))
+    if x.size == 0 or n == 0:
+        return out
+    s = np.zeros((12, -(-n // PAD["double"]) * PAD["double"]))  # padded as in _prepare
+    s[:3, :n] = y.T
+    s[:3, n:] = y[0, :, None]
+    for k, fk in enumerate(fields):
+        s[3 + 3 * k : 6 + 3 * k, :n] = fk.T
+    centre, scale = _frame(x, x_extent, y, y_extent, "double")
+    if scale != 1.0:
+        x = (x - centre) * scale
+        s[:3] = (s[:3] - centre[:, None]) * scale
+    _loop("sum3", "double", parallel)(x, s, out)
     return out if scale == 1.0 else scale * out
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flowviz.base.kernels import stokeslet_sum
+from flowviz.base.kernels import stokeslet_sum, stokeslet_sum3
 
 __all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule"]
 
@@ -105,13 +105,14 @@ class JunctionRule:
         return np.concatenate([xb, xb[0] + self.panel_sigma[:, None] * (xb[1] - xb[0])])
 
     def transpose(self, values: np.ndarray) -> np.ndarray:
-        """Adjoint of the forces of :meth:`sources`: (Nf + Q, 3) at its points -> (Nf, 3)."""
+        """Adjoint of the forces of :meth:`sources`: (..., Nf + Q, 3) at its points ->
+        (..., Nf, 3) (leading axes: several fields at once)."""
         nf = self.nf
         sig = self.panel_sigma[:, None]
-        sub = self.panel_weight[:, None] * values[nf:]
-        out = self.node_weight[:, None] * values[:nf]
-        out[0] += ((1.0 - sig) * sub).sum(axis=0)
-        out[1] += (sig * sub).sum(axis=0)
+        sub = self.panel_weight[:, None] * values[..., nf:, :]
+        out = self.node_weight[:, None] * values[..., :nf, :]
+        out[..., 0, :] += ((1.0 - sig) * sub).sum(axis=-2)
+        out[..., 1, :] += (sig * sub).sum(axis=-2)
         return out
 
 
@@ -193,11 +194,10 @@ class HeadCoupling:
         g[1] = n[0]
         g[2] = np.cross(_E_Z, x - x0)
         g *= s_weight[None, :, None]
-        if self.nonlocal_:
+        if self.nonlocal_:  # the three P_k in one pass over the pairs
             points = self.rule.points((x - x0) @ R + self.junction)
-            for k in range(3):
-                pk = stokeslet_sum(points, self.collocation, self.q[k], parallel=False)
-                g[k] -= self.rule.transpose(pk) @ R.T
+            p = stokeslet_sum3(points, self.collocation, self.q, parallel=False)
+            g -= self.rule.transpose(p) @ R.T
         return g
 
     def traction(self, sol) -> np.ndarray:
