@@ -264,13 +264,19 @@ def curvature(phi: np.ndarray) -> np.ndarray:
 def tangent(phi: np.ndarray) -> np.ndarray:
     """Unit tangent t = (cos phi, sin phi, 0), shape (..., Nf, 3) (paper, after Eq. for x_f)."""
     phi = np.asarray(phi, dtype=np.float64)
-    return np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=-1)
+    t = np.zeros((*phi.shape, 3))
+    t[..., 0] = np.cos(phi)
+    t[..., 1] = np.sin(phi)
+    return t
 
 
 def normal(phi: np.ndarray) -> np.ndarray:
     """Unit normal n = (-sin phi, cos phi, 0) = e_z x t, shape (..., Nf, 3)."""
     phi = np.asarray(phi, dtype=np.float64)
-    return np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], axis=-1)
+    n = np.zeros((*phi.shape, 3))
+    n[..., 0] = -np.sin(phi)
+    n[..., 1] = np.cos(phi)
+    return n
 
 
 def cumulative_integral(g: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -279,28 +285,28 @@ def cumulative_integral(g: np.ndarray, axis: int = -1) -> np.ndarray:
     Returns an array of the shape of ``g`` that is 0 at s = 0 and equals
     ``integrate(g)`` at s = 1 (same weights, docs/model.md §4.3).
     """
-    g = np.moveaxis(np.asarray(g, dtype=np.float64), axis, -1)
+    g = np.asarray(g, dtype=np.float64).swapaxes(axis, -1)  # a view (cheaper than moveaxis)
     nf = _check_nf(g.shape[-1])
     out = np.empty_like(g)
     out[..., 0] = 0.0
     np.cumsum(0.5 / (nf - 1) * (g[..., 1:] + g[..., :-1]), axis=-1, out=out[..., 1:])
-    return np.moveaxis(out, -1, axis)
+    return out.swapaxes(axis, -1)
 
 
 def tail_integral(g: np.ndarray, axis: int = -1) -> np.ndarray:
     """int_{s_i}^1 g ds' by the cumulative trapezoidal rule along ``axis`` (0 at s = 1)."""
-    g = np.moveaxis(np.asarray(g, dtype=np.float64), axis, -1)
+    g = np.asarray(g, dtype=np.float64).swapaxes(axis, -1)
     nf = _check_nf(g.shape[-1])
     out = np.empty_like(g)
     out[..., -1] = 0.0
     panels = 0.5 / (nf - 1) * (g[..., 1:] + g[..., :-1])
     np.cumsum(panels[..., ::-1], axis=-1, out=out[..., -2::-1])
-    return np.moveaxis(out, -1, axis)
+    return out.swapaxes(axis, -1)
 
 
 def integrate(g: np.ndarray, axis: int = -1) -> np.ndarray:
     """int_0^1 g ds = sum_i s_weight_i g_i along ``axis`` (the grid axis)."""
-    g = np.moveaxis(np.asarray(g, dtype=np.float64), axis, -1)
+    g = np.asarray(g, dtype=np.float64).swapaxes(axis, -1)
     return g @ s_weight(g.shape[-1])
 
 

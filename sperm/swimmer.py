@@ -31,7 +31,7 @@ from scipy.linalg import lapack
 from flowviz.quadrature import HEAD_RULE, SingleLayer
 from sperm import dynein, flagellum
 from sperm.hydro import slender
-from sperm.hydro.coupling import HeadCoupling, JunctionRule
+from sperm.hydro.coupling import HeadCoupling, JunctionRule, ez_cross
 from sperm.params import Params
 
 __all__ = ["Solution", "Swimmer", "System", "bending_energy", "energy_weight", "rotation"]
@@ -408,7 +408,7 @@ class Swimmer:
         nf = self.nf
         t, n = sys_.t, sys_.n
         rhs = np.zeros(self._n_band)
-        tan_u, nor_u = slender.balance_projections(sys_.phi, u_d)
+        tan_u, nor_u = slender.balance_projections(sys_.phi, u_d, (t, n, sys_.phi_s))
         rhs[0] = u_d[0] @ t[0]
         rhs[1] = u_d[0] @ n[0]
         inner = slice(1, nf - 1)
@@ -580,9 +580,7 @@ class Swimmer:
         f_head = f_hb @ R.T
         delta_dot = dynein.sliding_rate(sol.phi_dot)
         v = flagellum.velocity(phi, sol.phi_dot, sol.base_velocity)
-        v_head = sol.base_velocity + sol.omega * np.cross(
-            [0.0, 0.0, 1.0], self._arm @ R.T
-        )
+        v_head = sol.base_velocity + sol.omega * ez_cross(self._arm @ R.T)
         dissipation = flagellum.integrate(np.einsum("ij,ij->i", sol.f_flagellum, v)) + float(
             self.head_area @ np.einsum("ij,ij->i", f_head, v_head)
         )

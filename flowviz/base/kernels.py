@@ -926,15 +926,16 @@ def _prepare(targets, points, forces, precision, parallel):
     return t64.astype(dtype, copy=False), s64.astype(dtype, copy=False), t64, s64, scale
 
 
-def _validate(targets, points, forces, precision, parallel):
+def _validate(targets, points, forces, precision, parallel, force_columns=3):
     """Check the arguments of the sums; return (x, x_extent, y, y_extent, f): the targets,
-    points and forces as float64 (n, 3) arrays and the largest absolute coordinates."""
+    points and forces as float64 (n, 3) arrays (forces (n, force_columns)) and the
+    largest absolute coordinates."""
     checks.precision(precision)
     if not isinstance(parallel, bool | np.bool_):
         raise ValueError(f"parallel must be True or False, got {parallel!r}")
     x, x_extent = _points_and_extent("targets", targets)
     y, y_extent = _points_and_extent("points", points)
-    f = check_points("forces", forces)
+    f = check_points("forces", forces, force_columns)
     if f.shape[0] != y.shape[0]:
         raise ValueError(f"forces must have one row per point ({y.shape[0]}), got {f.shape[0]}")
     return x, x_extent, y, y_extent, f
@@ -1039,10 +1040,11 @@ def stokeslet_sum3(
         As for :func:`stokeslet_sum`; forces not of shape (3, N, 3).
     """
     f = np.asarray(forces)
-    if f.ndim != 3 or f.shape[0] != 3:
+    if f.ndim != 3 or f.shape[0] != 3 or f.shape[2] != 3:
         raise ValueError(f"forces must have shape (3, n, 3), got {f.shape}")
-    x, x_extent, y, y_extent, f0 = _validate(targets, points, f[0], "double", parallel)
-    fields = [f0, *(check_points("forces", fk) for fk in f[1:])]
+    # row j of the forces: (f_0,j, f_1,j, f_2,j)
+    x, x_extent, y, y_extent, f = _validate(targets, points, f.transpose(1, 0, 2).reshape(-1, 9),
+                                            "double", parallel, force_columns=9)
     n = y.shape[0]
     out = np.zeros((3, x.shape[0], 3))
     if x.size == 0 or n == 0:
@@ -1050,8 +1052,7 @@ def stokeslet_sum3(
     s = np.zeros((12, -(-n // PAD["double"]) * PAD["double"]))  # padded as in _prepare
     s[:3, :n] = y.T
     s[:3, n:] = y[0, :, None]
-    for k, fk in enumerate(fields):
-        s[3 + 3 * k : 6 + 3 * k, :n] = fk.T
+    s[3:, :n] = f.T
     centre, scale = _frame(x, x_extent, y, y_extent, "double")
     if scale != 1.0:
         x = (x - centre) * scale

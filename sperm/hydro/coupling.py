@@ -21,13 +21,21 @@ from numba import njit
 
 from flowviz.base.kernels import stokeslet_sum, stokeslet_sum3
 
-__all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule"]
+__all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule", "ez_cross"]
 
 #: first panel of the flagellum-to-head rule: Gauss points per sub-panel, grading levels
 JUNCTION_GAUSS = 4
 JUNCTION_LEVELS = 8
 
-_E_Z = np.array([0.0, 0.0, 1.0])
+
+
+def ez_cross(v: np.ndarray) -> np.ndarray:
+    """e_z x v = (-v_y, v_x, 0) for (..., 3) arrays v: np.cross(e_z, v) exactly, at a
+    tenth of its cost (the torque arms and rotation fields of the planar motion)."""
+    out = np.zeros(v.shape)
+    out[..., 0] = -v[..., 1]
+    out[..., 1] = v[..., 0]
+    return out
 
 
 @njit(cache=True, fastmath={"reassoc", "contract"})
@@ -151,12 +159,14 @@ class HeadCoupling:
         functionals = np.zeros((3, nh, 3))
         functionals[0, :, 0] = head.areas
         functionals[1, :, 1] = head.areas
-        functionals[2] = head.areas[:, None] * np.cross(_E_Z, self.arm)
+        functionals[2] = head.areas[:, None] * ez_cross(self.arm)
         self.q = (functionals.reshape(3, -1) @ self.A_inv).reshape(3, nh, 3)
+        #: e_z x (x_c - x(0)) at the collocation points: the rigid field of dphi/dt(0) = 1
+        self.spin = ez_cross(self.collocation - self.junction)
         unit = np.zeros((3, nh, 3))  # rigid fields of v_t0, v_n0, dphi/dt(0), body frame
         unit[0, :, 0] = 1.0
         unit[1, :, 1] = 1.0
-        unit[2] = np.cross(_E_Z, self.collocation - self.junction)
+        unit[2] = self.spin
         #: (3, 3) S times the functionals of the unit motions: the border block D
         self.resistance = scale * (self.q.reshape(3, -1) @ unit.reshape(3, -1).T)
 
@@ -192,7 +202,7 @@ class HeadCoupling:
         g = np.empty((3, x.shape[0], 3))
         g[0] = t[0]
         g[1] = n[0]
-        g[2] = np.cross(_E_Z, x - x0)
+        g[2] = ez_cross(x - x0)
         g *= s_weight[None, :, None]
         if self.nonlocal_:  # the three P_k in one pass over the pairs
             points = self.rule.points((x - x0) @ R + self.junction)
@@ -209,9 +219,7 @@ class HeadCoupling:
         ``f @ sol.rotation.T``.
         """
         R = sol.rotation
-        rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * np.cross(
-            _E_Z, self.collocation - self.junction
-        )
+        rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * self.spin
         u = self.scale * rigid
         if self.nonlocal_:
             points, fb = self.rule.sources(self.body_points(sol), sol.f_flagellum @ R)

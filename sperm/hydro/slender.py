@@ -199,18 +199,21 @@ def nonlocal_matrix(x: np.ndarray, phi: np.ndarray, planar: bool = False) -> np.
     return m
 
 
-def balance_projections(phi: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def balance_projections(phi: np.ndarray, u: np.ndarray, frame=None) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
     """The velocity terms of the force balances paper Eqs. (12), (13).
 
     u : (Nf, 3) (scaled) velocity field along the flagellum, e.g. u^d = K[f] + H[f_h].
     Returns (phi_s u_n - d u_t/ds, u_t phi_s + d u_n/ds) with u_t = u.t, u_n = u.n and
     the derivatives by D1 (sperm.flagellum); continuum values -t.u_s and n.u_s.
+    frame : optional (t, n, phi_s) of phi (the coupled solve has them; computed if None).
     """
     phi = _check_phi(phi)
     nf = phi.shape[0]
     u = _check_field("u", u, nf)
-    u_t = np.sum(flagellum.tangent(phi) * u, axis=1)
-    u_n = np.sum(flagellum.normal(phi) * u, axis=1)
     d1 = flagellum.first_derivative(nf)
-    phi_s = d1(phi)
+    t, n, phi_s = (flagellum.tangent(phi), flagellum.normal(phi), d1(phi)) if frame is None \
+        else frame
+    u_t = np.sum(t * u, axis=1)
+    u_n = np.sum(n * u, axis=1)
     return phi_s * u_n - d1(u_t), u_t * phi_s + d1(u_n)
