@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.linalg import lapack
 
 from flowviz.quadrature import HEAD_RULE, SingleLayer
@@ -77,6 +78,57 @@ def rotation(angle: float) -> np.ndarray:
     """The rotation R(angle) about e_z (3 x 3): body frame -> lab frame."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@njit(cache=True)
+def _row_stencils(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu):
+    """Row-stencil blocks W[a, b] (3, 3, Nf, 7) of docs/model.md section 7.1.
+
+    Row a at point i, field b (T, N, phidot) at offset k - h: d1w, d2w the weights of
+    D1, D2 (sperm.flagellum), xp, xn = xi_par, xi_perp, sp4 = Sp^4; c_active =
+    mu_a zeta ntilde, gamma the weight of phidot in the new shape.
+    """
+    nf, h = phi_s.shape[0], (d1w.shape[1] - 1) // 2
+    W = np.zeros((3, 3, nf, 2 * h + 1))
+    for i in range(1, nf - 1):
+        ps, pss = phi_s[i], phi_ss[i]
+        for k in range(2 * h + 1):
+            W[0, 0, i, k] = d2w[i, k]  # tangential balance, paper Eq. (22)
+            W[0, 1, i, k] = -(1.0 + xp / xn) * ps * d1w[i, k]
+            W[1, 0, i, k] = -(1.0 + xn / xp) * ps * d1w[i, k]  # normal balance, Eq. (13)
+            W[1, 1, i, k] = -d2w[i, k]
+            W[2, 2, i, k] = -gamma * d2w[i, k]  # moment balance, Eqs. (14), (15)
+        W[0, 0, i, h] -= (xp / xn) * ps**2
+        W[0, 1, i, h] -= pss
+        W[1, 0, i, h] -= pss
+        W[1, 1, i, h] += (xn / xp) * ps**2
+        W[1, 2, i, h] = sp4  # Sp^4 phidot - [N_ss + ...] = xi_perp (...)
+        W[2, 1, i, h] = -1.0  # on phi_expl + gamma phidot
+        W[2, 2, i, h] += c_active[i] + gamma * mu
+    for k in range(2 * h + 1):
+        # base, paper Eqs. (26), (25)
+        W[0, 0, 0, k] = -d1w[0, k] / xp
+        W[1, 1, 0, k] = -d1w[0, k] / xn
+        # tip: phi_s(1) = 0 kept, D1 phidot = 0 at s = 1
+        W[2, 2, nf - 1, k] = d1w[nf - 1, k]
+    W[0, 1, 0, h] = phi_s[0] / xp
+    W[1, 0, 0, h] = -phi_s[0] / xn
+    W[2, 2, 0, h] = 1.0  # phidot_0: banded copy of the border unknown
+    W[0, 0, nf - 1, h] = 1.0  # tip, paper Eq. (24): T = N = 0
+    W[1, 1, nf - 1, h] = 1.0
+    return W
+
+
+@njit(cache=True)
+def _banded_system(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu, flat_src,
+                   flat_dst, n_rows):
+    """:func:`_row_stencils` scattered into LAPACK dgbtrf storage (n_rows, 3 Nf):
+    entry flat_src of W (the structural non-zeros) to entry flat_dst of the storage."""
+    W = _row_stencils(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu).ravel()
+    ab = np.zeros(n_rows * 3 * phi_s.shape[0])
+    for q in range(flat_src.shape[0]):
+        ab[flat_dst[q]] = W[flat_src[q]]
+    return ab.reshape(n_rows, 3 * phi_s.shape[0])
 
 
 @dataclass
@@ -303,40 +355,15 @@ class Swimmer:
         self._n_band = 3 * nf
 
     def _assemble(self, phi_s, phi_ss, c_active, gamma):
-        """Row-stencil blocks W[a, b] (3, 3, Nf, 7) of docs/model.md section 7.1."""
+        """The banded part of the system in LAPACK dgbtrf storage, (2 l + u + 1, 3 Nf).
+
+        The row-stencil blocks W[a, b] (:func:`_row_stencils`) scattered by the index
+        map of :meth:`_init_banded` (one compiled call: the numpy form cost 60 us).
+        """
         p = self.params
-        nf, h = self.nf, flagellum.HALF_WIDTH
-        d1w, d2w = self._d1.weights, self._d2.weights
-        xn, xp = p.xi_perp, p.xi_par
-        W = np.zeros((3, 3, nf, 2 * h + 1))
-        I = slice(1, nf - 1)
-        ps, pss = phi_s[I], phi_ss[I]
-        # tangential balance, paper Eq. (22)
-        W[0, 0, I] = d2w[I]
-        W[0, 0, I, h] -= (xp / xn) * ps**2
-        W[0, 1, I] = -(1.0 + xp / xn) * ps[:, None] * d1w[I]
-        W[0, 1, I, h] -= pss
-        # normal balance, paper Eq. (13): Sp^4 phidot - [N_ss + ...] = xi_perp (...)
-        W[1, 0, I] = -(1.0 + xn / xp) * ps[:, None] * d1w[I]
-        W[1, 0, I, h] -= pss
-        W[1, 1, I] = -d2w[I]
-        W[1, 1, I, h] += (xn / xp) * ps**2
-        W[1, 2, I, h] = p.Sp**4
-        # moment balance, paper Eq. (14) with Eq. (15), on phi_expl + gamma phidot
-        W[2, 1, I, h] = -1.0
-        W[2, 2, I] = -gamma * d2w[I]
-        W[2, 2, I, h] += c_active[I] + gamma * p.mu
-        # base, paper Eqs. (26), (25), and phidot_0 (banded copy of the border unknown)
-        W[0, 0, 0] = -d1w[0] / xp
-        W[0, 1, 0, h] = phi_s[0] / xp
-        W[1, 1, 0] = -d1w[0] / xn
-        W[1, 0, 0, h] = -phi_s[0] / xn
-        W[2, 2, 0, h] = 1.0
-        # tip, paper Eq. (24) and phi_s(1) = 0 kept: D1 phidot = 0 at s = 1
-        W[0, 0, -1, h] = 1.0
-        W[1, 1, -1, h] = 1.0
-        W[2, 2, -1] = d1w[-1]
-        return W
+        return _banded_system(self._d1.weights, self._d2.weights, phi_s, phi_ss, c_active,
+                              gamma, p.xi_par, p.xi_perp, p.Sp**4, p.mu, self._flat_src,
+                              self._flat_dst, 2 * self._l + self._u + 1)
 
     # -- state -------------------------------------------------------------------
     def pack(self, phi, n_plus, n_minus, x0) -> np.ndarray:
@@ -375,9 +402,7 @@ class Swimmer:
         n = flagellum.normal(phi)
         x = flagellum.shape(phi, x0)
         c_active = self.mu_a * p.zeta * (n_plus + n_minus)
-        W = self._assemble(phi_s, self._d2(phi), c_active, gamma)
-        ab = np.zeros((2 * self._l + self._u + 1, self._n_band))
-        ab.flat[self._flat_dst] = W.ravel()[self._flat_src]
+        ab = self._assemble(phi_s, self._d2(phi), c_active, gamma)
         lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
