@@ -8,7 +8,8 @@ operation count implies at the machine's measured rates (a dense float64
 matrix-vector product for A_hh^-1, and the serial Stokeslet kernel's pairs per
 second from flowviz.base.kernels):
 
-- border rows: 3 Stokeslet sums (Nf targets x Nh sources) for the functionals q_k;
+- border rows: 3 Stokeslet sums (Nf targets x Nh sources) for the functionals q_k, in
+  one pass (flowviz.base.kernels.stokeslet_sum3; the floor counts them as 3 sums);
 - banded LU: assembly, dgbtrf and the Schur complement of the 3 border unknowns;
 - head traction: 1 Stokeslet sum (Nh x Nf) and one product with A_hh^-1 (3Nh x 3Nh);
 - non-local K: 1 Stokeslet sum (Nf x Nf) and the self terms;
@@ -66,7 +67,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
     reps = max(5, 2000 // nf)
 
     parts = {
-        "border rows (3 Stokeslet sums)": lambda: sw._border_rows(
+        "border rows (3 fields, one Stokeslet pass)": lambda: sw._border_rows(
             sol.phi, sol.phi_s, sol.t, sol.n, sol.x, sol.x0),
         "banded LU + Schur (incl. border rows)": lambda: sw.system(
             phi, n_plus, n_minus, x0, gamma=2 * p.dt / 3),

@@ -181,7 +181,8 @@ class HeadCoupling:
         sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0 with
         g_0 = t(0) - P_0, g_1 = n(0) - P_1, g_2 = e_z x (x - x0) - P_2, where
         P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
-        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1.
+        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1: the three
+        sums at the same pairs in one pass (flowviz.base.kernels.stokeslet_sum3).
 
         Parameters
         ----------
