@@ -29,7 +29,6 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
 
 from flowviz.base import checks
 
@@ -102,9 +101,11 @@ class Stencil:
             raise ValueError(
                 f"array has {f.shape[axis]} points along axis {axis}, operator has {self.nf}"
             )
-        g = f.swapaxes(axis, -1)
-        rows = np.ascontiguousarray(g).reshape(-1, self.nf)
-        return _apply_stencil(self.weights, rows).reshape(g.shape).swapaxes(axis, -1)
+        cols, _ = self._columns()
+        if axis in (-1, f.ndim - 1):
+            return np.einsum("...ik,ik->...i", f[..., cols], self.weights)
+        g = np.moveaxis(f, axis, -1)
+        return np.moveaxis(np.einsum("...ik,ik->...i", g[..., cols], self.weights), -1, axis)
 
     def scaled(self, c: np.ndarray | float) -> Stencil:
         """The operator diag(c) A (each row i multiplied by c_i)."""
@@ -139,23 +140,6 @@ class Stencil:
     def to_banded(self) -> tuple[int, int, np.ndarray]:
         """(l, u, ab) in the storage of scipy.linalg.solve_banded, l = u = h."""
         return interleaved_banded([[self]])
-
-
-@njit(cache=True)
-def _apply_stencil(weights: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """(A f)_i = sum_k weights[i, k] f[i + k - h] for every row of f (m, Nf), the terms
-    outside the grid left out: :meth:`Stencil.__call__` (one compiled loop; the numpy
-    form cost 5 us per call on 101 points)."""
-    m, nf = f.shape
-    h = (weights.shape[1] - 1) // 2
-    out = np.empty((m, nf))
-    for r in range(m):
-        for i in range(nf):
-            acc = 0.0
-            for k in range(max(0, h - i), min(2 * h + 1, nf + h - i)):
-                acc += weights[i, k] * f[r, i + k - h]
-            out[r, i] = acc
-    return out
 
 
 def _widen(weights: np.ndarray, h: int) -> np.ndarray:
