@@ -92,30 +92,36 @@ def _row_stencils(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu):
     W = np.zeros((3, 3, nf, 2 * h + 1))
     for i in range(1, nf - 1):
         ps, pss = phi_s[i], phi_ss[i]
+        # tangential balance, paper Eq. (22)
         for k in range(2 * h + 1):
-            W[0, 0, i, k] = d2w[i, k]  # tangential balance, paper Eq. (22)
+            W[0, 0, i, k] = d2w[i, k]
             W[0, 1, i, k] = -(1.0 + xp / xn) * ps * d1w[i, k]
-            W[1, 0, i, k] = -(1.0 + xn / xp) * ps * d1w[i, k]  # normal balance, Eq. (13)
-            W[1, 1, i, k] = -d2w[i, k]
-            W[2, 2, i, k] = -gamma * d2w[i, k]  # moment balance, Eqs. (14), (15)
         W[0, 0, i, h] -= (xp / xn) * ps**2
         W[0, 1, i, h] -= pss
+        # normal balance, paper Eq. (13): Sp^4 phidot - [N_ss + ...] = xi_perp (...)
+        for k in range(2 * h + 1):
+            W[1, 0, i, k] = -(1.0 + xn / xp) * ps * d1w[i, k]
+            W[1, 1, i, k] = -d2w[i, k]
         W[1, 0, i, h] -= pss
         W[1, 1, i, h] += (xn / xp) * ps**2
-        W[1, 2, i, h] = sp4  # Sp^4 phidot - [N_ss + ...] = xi_perp (...)
-        W[2, 1, i, h] = -1.0  # on phi_expl + gamma phidot
+        W[1, 2, i, h] = sp4
+        # moment balance, paper Eq. (14) with Eq. (15), on phi_expl + gamma phidot
+        W[2, 1, i, h] = -1.0
+        for k in range(2 * h + 1):
+            W[2, 2, i, k] = -gamma * d2w[i, k]
         W[2, 2, i, h] += c_active[i] + gamma * mu
+    # base, paper Eqs. (26), (25), and phidot_0 (banded copy of the border unknown)
     for k in range(2 * h + 1):
-        # base, paper Eqs. (26), (25)
         W[0, 0, 0, k] = -d1w[0, k] / xp
         W[1, 1, 0, k] = -d1w[0, k] / xn
-        # tip: phi_s(1) = 0 kept, D1 phidot = 0 at s = 1
-        W[2, 2, nf - 1, k] = d1w[nf - 1, k]
     W[0, 1, 0, h] = phi_s[0] / xp
     W[1, 0, 0, h] = -phi_s[0] / xn
-    W[2, 2, 0, h] = 1.0  # phidot_0: banded copy of the border unknown
-    W[0, 0, nf - 1, h] = 1.0  # tip, paper Eq. (24): T = N = 0
+    W[2, 2, 0, h] = 1.0
+    # tip, paper Eq. (24) and phi_s(1) = 0 kept: D1 phidot = 0 at s = 1
+    W[0, 0, nf - 1, h] = 1.0
     W[1, 1, nf - 1, h] = 1.0
+    for k in range(2 * h + 1):
+        W[2, 2, nf - 1, k] = d1w[nf - 1, k]
     return W
 
 
