@@ -21,12 +21,12 @@ estimate (some AVX2 CPUs), the double-precision sums use the exact kernel instea
 (docs/model.md §2.3). The parallel kernels split the targets over
 numba threads; the serial kernels (``parallel=False``) are for the small sums inside
 the time step. stokeslet_sum3 sums three force fields at the same sources in one pass
-(r, 1/|r| and 1/|r|^3 shared: the three cost about 1.6 of one). The segmented sums (stokeslet_sum_segments,
-stokeslet_gradient_sum_segments) run the same per-target sums, each target over its
-own segment of the sources (packed segment by segment), so that many small near-field
-sums are one kernel call; block_sum and block_gradient are the same per-target sums for
-loops that build every target's own sources in cache (flowviz.quadrature,
-flowviz.sources).
+(r, 1/|r| and 1/|r|^3 shared: the three cost about 1.6 of one). The segmented sums
+(stokeslet_sum_segments, stokeslet_gradient_sum_segments) run the same per-target
+sums, each target over its own segment of the sources (packed segment by segment), so
+that many small near-field sums are one kernel call; block_sum and block_gradient are
+the same per-target sums for loops that build every target's own sources in cache
+(flowviz.quadrature, flowviz.sources).
 """
 
 from __future__ import annotations

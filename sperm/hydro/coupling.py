@@ -28,7 +28,6 @@ JUNCTION_GAUSS = 4
 JUNCTION_LEVELS = 8
 
 
-
 def ez_cross(v: np.ndarray) -> np.ndarray:
     """e_z x v = (-v_y, v_x, 0) for (..., 3) arrays v: np.cross(e_z, v) exactly, at a
     tenth of its cost (the torque arms and rotation fields of the planar motion)."""

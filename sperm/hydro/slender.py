@@ -199,8 +199,8 @@ def nonlocal_matrix(x: np.ndarray, phi: np.ndarray, planar: bool = False) -> np.
     return m
 
 
-def balance_projections(phi: np.ndarray, u: np.ndarray, frame=None) -> tuple[np.ndarray,
-                                                                              np.ndarray]:
+def balance_projections(phi: np.ndarray, u: np.ndarray,
+                        frame=None) -> tuple[np.ndarray, np.ndarray]:
     """The velocity terms of the force balances paper Eqs. (12), (13).
 
     u : (Nf, 3) (scaled) velocity field along the flagellum, e.g. u^d = K[f] + H[f_h].
@@ -212,8 +212,9 @@ def balance_projections(phi: np.ndarray, u: np.ndarray, frame=None) -> tuple[np.
     nf = phi.shape[0]
     u = _check_field("u", u, nf)
     d1 = flagellum.first_derivative(nf)
-    t, n, phi_s = (flagellum.tangent(phi), flagellum.normal(phi), d1(phi)) if frame is None \
-        else frame
+    if frame is None:
+        frame = (flagellum.tangent(phi), flagellum.normal(phi), d1(phi))
+    t, n, phi_s = frame
     u_t = np.sum(t * u, axis=1)
     u_n = np.sum(n * u, axis=1)
     return phi_s * u_n - d1(u_t), u_t * phi_s + d1(u_n)
