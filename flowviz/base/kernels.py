@@ -20,12 +20,13 @@ estimate (some AVX2 CPUs), the double-precision sums use the exact kernel instea
 :func:`double_kernel` measures both once per CPU and caches the choice
 (docs/model.md §2.3). The parallel kernels split the targets over
 numba threads; the serial kernels (``parallel=False``) are for the small sums inside
-the time step. The segmented sums (stokeslet_sum_segments,
-stokeslet_gradient_sum_segments) run the same per-target sums, each target over its
-own segment of the sources (packed segment by segment), so that many small near-field
-sums are one kernel call; block_sum and block_gradient are the same per-target sums for
-loops that build every target's own sources in cache (flowviz.quadrature,
-flowviz.sources).
+the time step. stokeslet_sum3 sums three force fields at the same sources in one pass
+(r, 1/|r| and 1/|r|^3 shared: the three cost about 1.6 of one). The segmented sums
+(stokeslet_sum_segments, stokeslet_gradient_sum_segments) run the same per-target
+sums, each target over its own segment of the sources (packed segment by segment), so
+that many small near-field sums are one kernel call; block_sum and block_gradient are
+the same per-target sums for loops that build every target's own sources in cache
+(flowviz.quadrature, flowviz.sources).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ __all__ = [
     "stokeslet_gradient_sum_segments",
     "stokeslet_matrix",
     "stokeslet_sum",
+    "stokeslet_sum3",
     "stokeslet_sum_segments",
     "stokeslet_tensor",
 ]
@@ -265,6 +267,90 @@ def _target_sum_f32(x0, x1, x2, s):
         u1 += s[4, j] * inv + r1 * rf
         u2 += s[5, j] * inv + r2 * rf
     return u0, u1, u2, n_small > 0
+
+
+@njit(**_JIT)
+def _target_sum3_exact(x0, x1, x2, s):
+    """Exact double-precision sums of three force fields at the same sources, at one
+    target x: u_k = sum_j G(x - y_j) f_k,j for k = 0, 1, 2, sharing r, 1/|r| and
+    1/|r|^3 between the fields. s (12, N) holds the rows (y_x, y_y, y_z, f_0,x, f_0,y,
+    f_0,z, f_1,x, ..., f_2,z); returns (u_0,x, u_0,y, u_0,z, u_1,x, ..., u_2,z).
+    Per field the arithmetic of _target_sum_exact."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    for j in range(s.shape[1]):
+        r0 = x0 - s[0, j]
+        r1 = x1 - s[1, j]
+        r2 = x2 - s[2, j]
+        d2 = r0 * r0 + r1 * r1 + r2 * r2
+        coincident = d2 == 0.0
+        inv = 1.0 / np.sqrt(1.0 if coincident else d2)
+        inv = 0.0 if coincident else inv
+        inv3 = inv * inv * inv
+        ra = (r0 * s[3, j] + r1 * s[4, j] + r2 * s[5, j]) * inv3
+        rb = (r0 * s[6, j] + r1 * s[7, j] + r2 * s[8, j]) * inv3
+        rc = (r0 * s[9, j] + r1 * s[10, j] + r2 * s[11, j]) * inv3
+        a0 += s[3, j] * inv + r0 * ra
+        a1 += s[4, j] * inv + r1 * ra
+        a2 += s[5, j] * inv + r2 * ra
+        b0 += s[6, j] * inv + r0 * rb
+        b1 += s[7, j] * inv + r1 * rb
+        b2 += s[8, j] * inv + r2 * rb
+        c0 += s[9, j] * inv + r0 * rc
+        c1 += s[10, j] * inv + r1 * rc
+        c2 += s[11, j] * inv + r2 * rc
+    return a0, a1, a2, b0, b1, b2, c0, c1, c2
+
+
+@njit(**_JIT)
+def _target_sum3_f64(x0, x1, x2, s):
+    """_target_sum3_exact with 1/|r| from _rsqrt_f64 (the arithmetic of _target_sum_f64
+    per field); recomputed by _target_sum3_exact if a nonzero |r|^2 lies outside
+    [1e-36, infinity)."""
+    _wide_vectors()
+    _raw_rsqrt_estimate()
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    n_small = 0.0
+    for j in range(s.shape[1]):
+        r0 = x0 - s[0, j]
+        r1 = x1 - s[1, j]
+        r2 = x2 - s[2, j]
+        d2 = r0 * r0 + r1 * r1 + r2 * r2
+        coincident = d2 == 0.0
+        d2 = 1.0 if coincident else d2
+        n_small += 1.0 if d2 < _D2_MIN else 0.0
+        inv = 0.0 if coincident else _rsqrt_f64(d2)
+        inv3 = inv * inv * inv
+        ra = (r0 * s[3, j] + r1 * s[4, j] + r2 * s[5, j]) * inv3
+        rb = (r0 * s[6, j] + r1 * s[7, j] + r2 * s[8, j]) * inv3
+        rc = (r0 * s[9, j] + r1 * s[10, j] + r2 * s[11, j]) * inv3
+        a0 += s[3, j] * inv + r0 * ra
+        a1 += s[4, j] * inv + r1 * ra
+        a2 += s[5, j] * inv + r2 * ra
+        b0 += s[6, j] * inv + r0 * rb
+        b1 += s[7, j] * inv + r1 * rb
+        b2 += s[8, j] * inv + r2 * rb
+        c0 += s[9, j] * inv + r0 * rc
+        c1 += s[10, j] * inv + r1 * rc
+        c2 += s[11, j] * inv + r2 * rc
+    if n_small > 0:
+        return _target_sum3_exact(x0, x1, x2, s)
+    return a0, a1, a2, b0, b1, b2, c0, c1, c2
 
 
 @njit(**_JIT)
@@ -581,6 +667,22 @@ def _target_loops(target_range):
             u = _target_sum_exact(t[i, 0], t[i, 1], t[i, 2], s)
             out[i, 0], out[i, 1], out[i, 2] = u
 
+    def sum3_f64(t, s, out):
+        for i in target_range(t.shape[0]):
+            u = _target_sum3_f64(t[i, 0], t[i, 1], t[i, 2], s)
+            for k in range(3):
+                out[k, i, 0] = u[3 * k]
+                out[k, i, 1] = u[3 * k + 1]
+                out[k, i, 2] = u[3 * k + 2]
+
+    def sum3_exact(t, s, out):
+        for i in target_range(t.shape[0]):
+            u = _target_sum3_exact(t[i, 0], t[i, 1], t[i, 2], s)
+            for k in range(3):
+                out[k, i, 0] = u[3 * k]
+                out[k, i, 1] = u[3 * k + 1]
+                out[k, i, 2] = u[3 * k + 2]
+
     def gradient_f64(t, s, out):
         for i in target_range(t.shape[0]):
             g = _target_gradient_f64(t[i, 0], t[i, 1], t[i, 2], s)
@@ -644,6 +746,8 @@ def _target_loops(target_range):
         ("sum", "estimate"): sum_f64,
         ("sum", "exact"): sum_exact,
         ("sum", "single"): sum_f32,
+        ("sum3", "estimate"): sum3_f64,
+        ("sum3", "exact"): sum3_exact,
         ("gradient", "estimate"): gradient_f64,
         ("gradient", "exact"): gradient_exact,
         ("gradient", "single"): gradient_f32,
@@ -823,15 +927,16 @@ def _prepare(targets, points, forces, precision, parallel):
     return t64.astype(dtype, copy=False), s64.astype(dtype, copy=False), t64, s64, scale
 
 
-def _validate(targets, points, forces, precision, parallel):
+def _validate(targets, points, forces, precision, parallel, force_columns=3):
     """Check the arguments of the sums; return (x, x_extent, y, y_extent, f): the targets,
-    points and forces as float64 (n, 3) arrays and the largest absolute coordinates."""
+    points and forces as float64 (n, 3) arrays (forces (n, force_columns)) and the
+    largest absolute coordinates."""
     checks.precision(precision)
     if not isinstance(parallel, bool | np.bool_):
         raise ValueError(f"parallel must be True or False, got {parallel!r}")
     x, x_extent = _points_and_extent("targets", targets)
     y, y_extent = _points_and_extent("points", points)
-    f = check_points("forces", forces)
+    f = check_points("forces", forces, force_columns)
     if f.shape[0] != y.shape[0]:
         raise ValueError(f"forces must have one row per point ({y.shape[0]}), got {f.shape[0]}")
     return x, x_extent, y, y_extent, f
@@ -898,6 +1003,63 @@ def stokeslet_sum(
         loop(t, s, out)
     else:
         loop(t, s, t64, s64, out)
+    return out if scale == 1.0 else scale * out
+
+
+def stokeslet_sum3(
+    targets: np.ndarray,
+    points: np.ndarray,
+    forces: np.ndarray,
+    parallel: bool = True,
+) -> np.ndarray:
+    """Three Stokeslet sums at the same sources and targets in one pass, double precision:
+    u_k,i = sum_j G(x_i - y_j) f_k,j for k = 0, 1, 2 (docs/model.md §2.3).
+
+    Each pair's r, 1/|r| and 1/|r|^3 serve the three force fields, so the three sums
+    cost about 1.6 of :func:`stokeslet_sum` (measured 70 against 126 us for 137 targets
+    and 320 sources, serial; for the head's three border-row
+    functionals of the swimmer, docs/model.md §7.3). Per field the arithmetic of
+    stokeslet_sum in double precision with the kernel of :func:`double_kernel`
+    (agreement to rounding); coincident pairs are skipped.
+
+    Parameters
+    ----------
+    targets : (M, 3) float array
+    points : (N, 3) float array
+    forces : (3, N, 3) float array
+        The three force fields f_k at the points.
+    parallel : bool, optional
+        As for :func:`stokeslet_sum`.
+
+    Returns
+    -------
+    (3, M, 3) float64 array
+        u_k,i.
+
+    Raises
+    ------
+    ValueError
+        As for :func:`stokeslet_sum`; forces not of shape (3, N, 3).
+    """
+    f = np.asarray(forces)
+    if f.ndim != 3 or f.shape[0] != 3 or f.shape[2] != 3:
+        raise ValueError(f"forces must have shape (3, n, 3), got {f.shape}")
+    # row j of the forces: (f_0,j, f_1,j, f_2,j)
+    x, x_extent, y, y_extent, f = _validate(targets, points, f.transpose(1, 0, 2).reshape(-1, 9),
+                                            "double", parallel, force_columns=9)
+    n = y.shape[0]
+    out = np.zeros((3, x.shape[0], 3))
+    if x.size == 0 or n == 0:
+        return out
+    s = np.zeros((12, -(-n // PAD["double"]) * PAD["double"]))  # padded as in _prepare
+    s[:3, :n] = y.T
+    s[:3, n:] = y[0, :, None]
+    s[3:, :n] = f.T
+    centre, scale = _frame(x, x_extent, y, y_extent, "double")
+    if scale != 1.0:
+        x = (x - centre) * scale
+        s[:3] = (s[:3] - centre[:, None]) * scale
+    _loop("sum3", "double", parallel)(x, s, out)
     return out if scale == 1.0 else scale * out
 
 

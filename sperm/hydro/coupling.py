@@ -19,15 +19,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flowviz.base.kernels import stokeslet_sum
+from flowviz.base.kernels import stokeslet_sum, stokeslet_sum3
 
-__all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule"]
+__all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule", "ez_cross"]
 
 #: first panel of the flagellum-to-head rule: Gauss points per sub-panel, grading levels
 JUNCTION_GAUSS = 4
 JUNCTION_LEVELS = 8
 
-_E_Z = np.array([0.0, 0.0, 1.0])
+
+def ez_cross(v: np.ndarray) -> np.ndarray:
+    """e_z x v = (-v_y, v_x, 0) for (..., 3) arrays v: np.cross(e_z, v) exactly, at a
+    tenth of its cost (the torque arms and rotation fields of the planar motion)."""
+    out = np.zeros(v.shape)
+    out[..., 0] = -v[..., 1]
+    out[..., 1] = v[..., 0]
+    return out
 
 
 @njit(cache=True, fastmath={"reassoc", "contract"})
@@ -105,13 +112,14 @@ class JunctionRule:
         return np.concatenate([xb, xb[0] + self.panel_sigma[:, None] * (xb[1] - xb[0])])
 
     def transpose(self, values: np.ndarray) -> np.ndarray:
-        """Adjoint of the forces of :meth:`sources`: (Nf + Q, 3) at its points -> (Nf, 3)."""
+        """Adjoint of the forces of :meth:`sources`: (..., Nf + Q, 3) at its points ->
+        (..., Nf, 3) (leading axes: several fields at once)."""
         nf = self.nf
         sig = self.panel_sigma[:, None]
-        sub = self.panel_weight[:, None] * values[nf:]
-        out = self.node_weight[:, None] * values[:nf]
-        out[0] += ((1.0 - sig) * sub).sum(axis=0)
-        out[1] += (sig * sub).sum(axis=0)
+        sub = self.panel_weight[:, None] * values[..., nf:, :]
+        out = self.node_weight[:, None] * values[..., :nf, :]
+        out[..., 0, :] += ((1.0 - sig) * sub).sum(axis=-2)
+        out[..., 1, :] += (sig * sub).sum(axis=-2)
         return out
 
 
@@ -150,12 +158,14 @@ class HeadCoupling:
         functionals = np.zeros((3, nh, 3))
         functionals[0, :, 0] = head.areas
         functionals[1, :, 1] = head.areas
-        functionals[2] = head.areas[:, None] * np.cross(_E_Z, self.arm)
+        functionals[2] = head.areas[:, None] * ez_cross(self.arm)
         self.q = (functionals.reshape(3, -1) @ self.A_inv).reshape(3, nh, 3)
+        #: e_z x (x_c - x(0)) at the collocation points: the rigid field of dphi/dt(0) = 1
+        self.spin = ez_cross(self.collocation - self.junction)
         unit = np.zeros((3, nh, 3))  # rigid fields of v_t0, v_n0, dphi/dt(0), body frame
         unit[0, :, 0] = 1.0
         unit[1, :, 1] = 1.0
-        unit[2] = np.cross(_E_Z, self.collocation - self.junction)
+        unit[2] = self.spin
         #: (3, 3) S times the functionals of the unit motions: the border block D
         self.resistance = scale * (self.q.reshape(3, -1) @ unit.reshape(3, -1).T)
 
@@ -170,7 +180,8 @@ class HeadCoupling:
         sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0 with
         g_0 = t(0) - P_0, g_1 = n(0) - P_1, g_2 = e_z x (x - x0) - P_2, where
         P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
-        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1.
+        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1: the three
+        sums at the same pairs in one pass (flowviz.base.kernels.stokeslet_sum3).
 
         Parameters
         ----------
@@ -191,13 +202,12 @@ class HeadCoupling:
         g = np.empty((3, x.shape[0], 3))
         g[0] = t[0]
         g[1] = n[0]
-        g[2] = np.cross(_E_Z, x - x0)
+        g[2] = ez_cross(x - x0)
         g *= s_weight[None, :, None]
-        if self.nonlocal_:
+        if self.nonlocal_:  # the three P_k in one pass over the pairs
             points = self.rule.points((x - x0) @ R + self.junction)
-            for k in range(3):
-                pk = stokeslet_sum(points, self.collocation, self.q[k], parallel=False)
-                g[k] -= self.rule.transpose(pk) @ R.T
+            p = stokeslet_sum3(points, self.collocation, self.q, parallel=False)
+            g -= self.rule.transpose(p) @ R.T
         return g
 
     def traction(self, sol) -> np.ndarray:
@@ -209,9 +219,7 @@ class HeadCoupling:
         ``f @ sol.rotation.T``.
         """
         R = sol.rotation
-        rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * np.cross(
-            _E_Z, self.collocation - self.junction
-        )
+        rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * self.spin
         u = self.scale * rigid
         if self.nonlocal_:
             points, fb = self.rule.sources(self.body_points(sol), sol.f_flagellum @ R)
