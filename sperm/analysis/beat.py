@@ -304,6 +304,16 @@ def wave_amplitude(t, x, beat_edges, e_par) -> float:
     e_par : (2,) array
         Unit mean swimming direction (HeadPath.direction; the head axis of a tethered
         cell).
+
+    Returns
+    -------
+    float
+        a, in units of L.
+
+    Raises
+    ------
+    ValueError
+        If x is not (len(t), Nf, 2 or 3).
     """
     t = np.asarray(t, dtype=np.float64)
     x = np.asarray(x, dtype=np.float64)
