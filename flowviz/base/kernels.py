@@ -21,7 +21,8 @@ estimate (some AVX2 CPUs), the double-precision sums use the exact kernel instea
 (docs/model.md §2.3). The parallel kernels split the targets over
 numba threads; the serial kernels (``parallel=False``) are for the small sums inside
 the time step. stokeslet_sum3 sums three force fields at the same sources in one pass
-(r, 1/|r| and 1/|r|^3 shared: the three cost about 1.6 of one). The segmented sums
+(r, 1/|r| and 1/|r|^3 shared: the three cost about 1.6 of one); stokeslet_sum3_packed
+is the same at sources checked and packed once (Sources3). The segmented sums
 (stokeslet_sum_segments, stokeslet_gradient_sum_segments) run the same per-target
 sums, each target over its own segment of the sources (packed segment by segment), so
 that many small near-field sums are one kernel call; block_sum and block_gradient are
@@ -40,6 +41,7 @@ from flowviz.base import checks
 __all__ = [
     "DOUBLE_KERNELS",
     "PAD",
+    "Sources3",
     "block_gradient",
     "block_into",
     "block_sum",
@@ -54,6 +56,7 @@ __all__ = [
     "stokeslet_matrix",
     "stokeslet_sum",
     "stokeslet_sum3",
+    "stokeslet_sum3_packed",
     "stokeslet_sum_segments",
     "stokeslet_tensor",
 ]
@@ -1041,23 +1044,58 @@ def stokeslet_sum3(
     ValueError
         As for :func:`stokeslet_sum`; forces not of shape (3, N, 3).
     """
-    f = np.asarray(forces)
-    if f.ndim != 3 or f.shape[0] != 3 or f.shape[2] != 3:
-        raise ValueError(f"forces must have shape (3, n, 3), got {f.shape}")
-    # row j of the forces: (f_0,j, f_1,j, f_2,j)
-    x, x_extent, y, y_extent, f = _validate(targets, points, f.transpose(1, 0, 2).reshape(-1, 9),
-                                            "double", parallel, force_columns=9)
-    n = y.shape[0]
+    return stokeslet_sum3_packed(targets, Sources3(points, forces), parallel)
+
+
+class Sources3:
+    """The sources of :func:`stokeslet_sum3` checked and packed once, for sums at fixed
+    sources and changing targets (the head's border-row functionals, docs/model.md §7.3).
+
+    Parameters
+    ----------
+    points : (N, 3) float array
+    forces : (3, N, 3) float array
+        As for :func:`stokeslet_sum3`.
+
+    Raises
+    ------
+    ValueError
+        As for :func:`stokeslet_sum3`.
+    """
+
+    def __init__(self, points: np.ndarray, forces: np.ndarray) -> None:
+        f = np.asarray(forces)
+        if f.ndim != 3 or f.shape[0] != 3 or f.shape[2] != 3:
+            raise ValueError(f"forces must have shape (3, n, 3), got {f.shape}")
+        y, self.extent = _points_and_extent("points", points)
+        f = check_points("forces", f.transpose(1, 0, 2).reshape(-1, 9), 9)  # row j: f_0,j..f_2,j
+        if f.shape[0] != y.shape[0]:
+            raise ValueError(f"forces must have one row per point ({y.shape[0]}), "
+                             f"got {f.shape[0]}")
+        n = y.shape[0]
+        #: (12, N') points and forces, padded as in _prepare
+        self.packed = np.zeros((12, -(-n // PAD["double"]) * PAD["double"]))
+        self.packed[:3, :n] = y.T
+        self.packed[3:, :n] = f.T
+        if n:
+            self.packed[:3, n:] = y[0, :, None]
+        self.points = y
+
+
+def stokeslet_sum3_packed(targets: np.ndarray, sources: Sources3,
+                          parallel: bool = True) -> np.ndarray:
+    """:func:`stokeslet_sum3` at the packed ``sources`` (a :class:`Sources3`), (3, M, 3)."""
+    if not isinstance(parallel, bool | np.bool_):
+        raise ValueError(f"parallel must be True or False, got {parallel!r}")
+    x, x_extent = _points_and_extent("targets", targets)
+    y, s = sources.points, sources.packed
     out = np.zeros((3, x.shape[0], 3))
-    if x.size == 0 or n == 0:
+    if x.size == 0 or y.shape[0] == 0:
         return out
-    s = np.zeros((12, -(-n // PAD["double"]) * PAD["double"]))  # padded as in _prepare
-    s[:3, :n] = y.T
-    s[:3, n:] = y[0, :, None]
-    s[3:, :n] = f.T
-    centre, scale = _frame(x, x_extent, y, y_extent, "double")
+    centre, scale = _frame(x, x_extent, y, sources.extent, "double")
     if scale != 1.0:
         x = (x - centre) * scale
+        s = s.copy()
         s[:3] = (s[:3] - centre[:, None]) * scale
     _loop("sum3", "double", parallel)(x, s, out)
     return out if scale == 1.0 else scale * out

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flowviz.base.kernels import stokeslet_sum, stokeslet_sum3
+from flowviz.base.kernels import Sources3, stokeslet_sum, stokeslet_sum3_packed
 
 __all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule", "ez_cross"]
 
@@ -84,6 +84,10 @@ class JunctionRule:
         self.panel_sigma = (0.5 * (lo + hi) + 0.5 * (hi - lo) * nodes).ravel()
         #: (Q,) their weights (in s)
         self.panel_weight = (0.5 * (hi - lo) * weights).ravel() / (nf - 1)
+        #: (2, Q) the weights of f_f(0) and f_f(1) at them: the panel weights times the
+        #: chord's linear interpolation (1 - sigma, sigma)
+        self.panel_split = self.panel_weight * np.stack([1.0 - self.panel_sigma,
+                                                         self.panel_sigma])
         #: (Nf,) node weights of A_hf without the first panel
         self.node_weight = s_weight.copy()
         self.node_weight[0] -= 0.5 / (nf - 1)
@@ -103,8 +107,7 @@ class JunctionRule:
             The grid points with the trapezoid weights but the first panel's, then
             the first panel's Q graded Gauss points.
         """
-        sig = self.panel_sigma[:, None]
-        sub = self.panel_weight[:, None] * ((1.0 - sig) * fb[0] + sig * fb[1])
+        sub = self.panel_split.T @ fb[:2]
         return self.points(xb), np.concatenate([self.node_weight[:, None] * fb, sub])
 
     def points(self, xb: np.ndarray) -> np.ndarray:
@@ -115,11 +118,8 @@ class JunctionRule:
         """Adjoint of the forces of :meth:`sources`: (..., Nf + Q, 3) at its points ->
         (..., Nf, 3) (leading axes: several fields at once)."""
         nf = self.nf
-        sig = self.panel_sigma[:, None]
-        sub = self.panel_weight[:, None] * values[..., nf:, :]
         out = self.node_weight[:, None] * values[..., :nf, :]
-        out[..., 0, :] += ((1.0 - sig) * sub).sum(axis=-2)
-        out[..., 1, :] += (sig * sub).sum(axis=-2)
+        out[..., :2, :] += self.panel_split @ values[..., nf:, :]
         return out
 
 
@@ -160,6 +160,8 @@ class HeadCoupling:
         functionals[1, :, 1] = head.areas
         functionals[2] = head.areas[:, None] * ez_cross(self.arm)
         self.q = (functionals.reshape(3, -1) @ self.A_inv).reshape(3, nh, 3)
+        #: the q_k at the collocation points, packed once for the border rows' sums
+        self.q_sources = Sources3(self.collocation, self.q)
         #: e_z x (x_c - x(0)) at the collocation points: the rigid field of dphi/dt(0) = 1
         self.spin = ez_cross(self.collocation - self.junction)
         unit = np.zeros((3, nh, 3))  # rigid fields of v_t0, v_n0, dphi/dt(0), body frame
@@ -181,7 +183,8 @@ class HeadCoupling:
         g_0 = t(0) - P_0, g_1 = n(0) - P_1, g_2 = e_z x (x - x0) - P_2, where
         P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
         operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1: the three
-        sums at the same pairs in one pass (flowviz.base.kernels.stokeslet_sum3).
+        sums at the same pairs in one pass (flowviz.base.kernels.stokeslet_sum3), at
+        the sources packed once (:attr:`q_sources`).
 
         Parameters
         ----------
@@ -206,7 +209,7 @@ class HeadCoupling:
         g *= s_weight[None, :, None]
         if self.nonlocal_:  # the three P_k in one pass over the pairs
             points = self.rule.points((x - x0) @ R + self.junction)
-            p = stokeslet_sum3(points, self.collocation, self.q, parallel=False)
+            p = stokeslet_sum3_packed(points, self.q_sources, parallel=False)
             g -= self.rule.transpose(p) @ R.T
         return g
 
