@@ -36,6 +36,8 @@ import numpy as np
 import xarray as xr
 from _common import setup
 
+from sperm import Params
+
 run = setup(__doc__)
 DATA = Path(__file__).resolve().parent / "data"
 #: the 2019 article's motor correlation time (its Fig. 5), seconds
@@ -59,7 +61,8 @@ rows = [line.split(",") for line in (DATA / "published_2019_fig5.csv").read_text
 
 # %%
 fig, (ax_a, ax_f) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
-xi_quarter = float(sweep.attrs.get("xi_perp", 0.0830)) ** 0.25
+# Sp = xi_perp^(1/4) Sp_2019 (docs/model.md §15.7), xi_perp of the sweep's slenderness
+xi_quarter = Params(Sp=1.0, mu_a=1.0, epsilon=float(sweep.attrs["epsilon"])).xi_perp ** 0.25
 #: (package marker, article curve) colours of the two sperm numbers
 COLOURS = (("k", "0.65"), ("tab:red", "lightcoral"))
 for sp, (colour, light) in zip(sweep.Sp.values, COLOURS, strict=False):

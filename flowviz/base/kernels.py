@@ -911,16 +911,10 @@ def _prepare(targets, points, forces, precision, parallel):
     so that their rounding to float32 is relative to the extent of the point set.
     """
     x, x_extent, y, y_extent, f = _validate(targets, points, forces, precision, parallel)
-    # Sources padded to a multiple of PAD with zero forces at y_0 (they add exactly
-    # zero), so that the vectorised loop has no scalar remainder.
-    n = y.shape[0]
-    s64 = np.zeros((6, -(-n // PAD[precision]) * PAD[precision]))
-    s64[:3, :n] = y.T
-    s64[3:, :n] = f.T
-    if x.size == 0 or n == 0:
+    s64 = _pack_sources(y, f, PAD[precision])
+    if x.size == 0 or y.shape[0] == 0:
         dtype = _DTYPE[precision]
         return x.astype(dtype), s64.astype(dtype), x, s64, 1.0
-    s64[:3, n:] = y[0, :, None]
     centre, scale = _frame(x, x_extent, y, y_extent, precision)
     if scale == 1.0 and precision == "double":
         return x, s64, x, s64, 1.0
@@ -930,16 +924,32 @@ def _prepare(targets, points, forces, precision, parallel):
     return t64.astype(dtype, copy=False), s64.astype(dtype, copy=False), t64, s64, scale
 
 
-def _validate(targets, points, forces, precision, parallel, force_columns=3):
-    """Check the arguments of the sums; return (x, x_extent, y, y_extent, f): the targets,
-    points and forces as float64 (n, 3) arrays (forces (n, force_columns)) and the
-    largest absolute coordinates."""
-    checks.precision(precision)
+def _pack_sources(y, f, pad):
+    """(3 + k, N') rows (y_x, y_y, y_z, f columns) of the N points y (N, 3) and their
+    forces f (N, k), padded to N' (a multiple of ``pad``) by sources of zero force at
+    y_0 (they add exactly zero), so that the vectorised loop has no scalar remainder."""
+    n = y.shape[0]
+    packed = np.zeros((3 + f.shape[1], -(-n // pad) * pad))
+    packed[:3, :n] = y.T
+    packed[3:, :n] = f.T
+    if n:
+        packed[:3, n:] = y[0, :, None]
+    return packed
+
+
+def _check_parallel(parallel) -> None:
     if not isinstance(parallel, bool | np.bool_):
         raise ValueError(f"parallel must be True or False, got {parallel!r}")
+
+
+def _validate(targets, points, forces, precision, parallel):
+    """Check the arguments of the sums; return (x, x_extent, y, y_extent, f): the targets,
+    points and forces as float64 (n, 3) arrays and the largest absolute coordinates."""
+    checks.precision(precision)
+    _check_parallel(parallel)
     x, x_extent = _points_and_extent("targets", targets)
     y, y_extent = _points_and_extent("points", points)
-    f = check_points("forces", forces, force_columns)
+    f = check_points("forces", forces)
     if f.shape[0] != y.shape[0]:
         raise ValueError(f"forces must have one row per point ({y.shape[0]}), got {f.shape[0]}")
     return x, x_extent, y, y_extent, f
@@ -1072,21 +1082,15 @@ class Sources3:
         if f.shape[0] != y.shape[0]:
             raise ValueError(f"forces must have one row per point ({y.shape[0]}), "
                              f"got {f.shape[0]}")
-        n = y.shape[0]
         #: (12, N') points and forces, padded as in _prepare
-        self.packed = np.zeros((12, -(-n // PAD["double"]) * PAD["double"]))
-        self.packed[:3, :n] = y.T
-        self.packed[3:, :n] = f.T
-        if n:
-            self.packed[:3, n:] = y[0, :, None]
+        self.packed = _pack_sources(y, f, PAD["double"])
         self.points = y
 
 
 def stokeslet_sum3_packed(targets: np.ndarray, sources: Sources3,
                           parallel: bool = True) -> np.ndarray:
     """:func:`stokeslet_sum3` at the packed ``sources`` (a :class:`Sources3`), (3, M, 3)."""
-    if not isinstance(parallel, bool | np.bool_):
-        raise ValueError(f"parallel must be True or False, got {parallel!r}")
+    _check_parallel(parallel)
     x, x_extent = _points_and_extent("targets", targets)
     y, s = sources.points, sources.packed
     out = np.zeros((3, x.shape[0], 3))
