@@ -4,9 +4,9 @@
 
 For each configuration: the time of one SBDF2 step of the free nonlocal swimmer
 (docs/model.md sections 7, 8) and of its parts, and the floor that each part's
-operation count implies at the machine's measured rates (a dense float64
-matrix-vector product for A_hh^-1, and the serial Stokeslet kernel's pairs per
-second from flowviz.base.kernels):
+operation count implies at the machine's measured rates (the dense matrix-vector
+product with A_hh^-1's float32 copy, summed in float64, as the step applies it, and
+the serial Stokeslet kernel's pairs per second from flowviz.base.kernels):
 
 - border rows: 3 Stokeslet sums (Nf targets x Nh sources) for the functionals q_k, in
   one pass (flowviz.base.kernels.stokeslet_sum3; the floor counts them as 3 sums);
@@ -76,7 +76,8 @@ def bench(nf: int, nh: int, steps: int) -> None:
         "non-local K": lambda: slender.nonlocal_operator(sol.x, sol.phi, sol.f_flagellum),
         "head on flagellum (single layer)": lambda: sw.head.single_layer(
             xb, f_hb, parallel=False),
-        "kinetics (implicit motors)": lambda: sw._motor_rate(n_plus, 1, sol.phi_dot, 1e-3),
+        "kinetics (implicit motors)": lambda: sw.motor_rates(
+            np.stack((n_plus, n_minus)), sol.phi_dot - sol.phi_dot[0], 1e-3),
     }
     t_step = _best(sim.stepper.step, max(3, steps // 3))
     multirate = Simulation(p.replace(lag_interval=LAG_INTERVAL_DEFAULT), progress=False)
@@ -89,7 +90,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
         print(f"  {name:40s} {1e3 * _best(fn, reps):8.3f} ms")
 
     # floors from measured machine rates
-    a_inv = sw.coupling.A_inv
+    a_inv = sw.coupling.A_inv32  # the product the step applies (float32, float64 sums)
     vec = np.ones(a_inv.shape[1])
     t_matvec = _best(lambda: _matvec(a_inv, vec), reps)
     big = np.random.default_rng(0).standard_normal((2000, 3))

@@ -29,12 +29,14 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 from flowviz.base import checks
 
 __all__ = [
     "HALF_WIDTH",
     "Stencil",
+    "apply_stencil",
     "cumulative_integral",
     "curvature",
     "d2_ds2",
@@ -101,11 +103,9 @@ class Stencil:
             raise ValueError(
                 f"array has {f.shape[axis]} points along axis {axis}, operator has {self.nf}"
             )
-        cols, _ = self._columns()
-        if axis in (-1, f.ndim - 1):
-            return np.einsum("...ik,ik->...i", f[..., cols], self.weights)
         g = np.moveaxis(f, axis, -1)
-        return np.moveaxis(np.einsum("...ik,ik->...i", g[..., cols], self.weights), -1, axis)
+        rows = apply_stencil(self.weights, np.ascontiguousarray(g).reshape(-1, self.nf))
+        return np.moveaxis(rows.reshape(g.shape), -1, axis)
 
     def scaled(self, c: np.ndarray | float) -> Stencil:
         """The operator diag(c) A (each row i multiplied by c_i)."""
@@ -145,6 +145,24 @@ class Stencil:
 def _widen(weights: np.ndarray, h: int) -> np.ndarray:
     pad = h - (weights.shape[1] - 1) // 2
     return np.pad(weights, ((0, 0), (pad, pad))) if pad else weights
+
+
+@njit(cache=True)
+def apply_stencil(weights: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """The row stencil ``weights`` (Nf, 2h+1) applied to each row of f (M, Nf):
+    out[m, i] = sum_k weights[i, k] f[m, i + k - h] over the k inside the grid
+    (:meth:`Stencil.__call__`, compiled so that the swimmer's compiled rows use it too).
+    """
+    nf, width = weights.shape
+    h = (width - 1) // 2
+    out = np.zeros((f.shape[0], nf))
+    for m in range(f.shape[0]):
+        for i in range(nf):
+            acc = 0.0
+            for k in range(max(0, h - i), min(width, nf + h - i)):
+                acc += weights[i, k] * f[m, i + k - h]
+            out[m, i] = acc
+    return out
 
 
 @lru_cache(maxsize=32)

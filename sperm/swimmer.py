@@ -31,6 +31,7 @@ from scipy.linalg import lapack
 
 from flowviz.quadrature import HEAD_RULE, SingleLayer
 from sperm import dynein, flagellum
+from sperm.flagellum import apply_stencil
 from sperm.hydro import slender
 from sperm.hydro.coupling import HeadCoupling, JunctionRule, ez_cross
 from sperm.params import Params
@@ -137,6 +138,200 @@ def _banded_system(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu, fl
     return ab.reshape(n_rows, 3 * phi_s.shape[0])
 
 
+@njit(cache=True)
+def _frame(phi, x0, d1w):
+    """phi_s = D1 phi, t, n and x of the shape phi (Nf,) with x(0) = x0, in one pass.
+
+    The same t, n and cumulative trapezoid as sperm.flagellum.tangent, normal and
+    shape (docs/model.md section 4.3); (phi_s (Nf,), t, n, x (Nf, 3)).
+    """
+    nf = phi.shape[0]
+    phi_s = apply_stencil(d1w, phi.reshape(1, nf))[0]
+    t = np.zeros((nf, 3))
+    n = np.zeros((nf, 3))
+    for i in range(nf):
+        c, s = np.cos(phi[i]), np.sin(phi[i])
+        t[i, 0], t[i, 1] = c, s
+        n[i, 0], n[i, 1] = -s, c
+    half_ds = 0.5 / (nf - 1)
+    x = np.empty((nf, 3))
+    acc = np.zeros(3)
+    x[0] = x0
+    for i in range(1, nf):
+        for c in range(3):
+            acc[c] += half_ds * (t[i, c] + t[i - 1, c])
+            x[i, c] = acc[c] + x0[c]
+    return phi_s, t, n, x
+
+
+@njit(cache=True)
+def _inverse3(m):
+    """The inverse of a 3 x 3 matrix by its adjugate (the Schur complement of the border)."""
+    inv = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            # cofactor of m[j, i]: rows and columns other than j, i, cyclically ordered
+            r0, r1 = (j + 1) % 3, (j + 2) % 3
+            c0, c1 = (i + 1) % 3, (i + 2) % 3
+            inv[i, j] = m[r0, c0] * m[r1, c1] - m[r0, c1] * m[r1, c0]
+    det = m[0, 0] * inv[0, 0] + m[0, 1] * inv[1, 0] + m[0, 2] * inv[2, 0]
+    return inv / det
+
+
+@njit(cache=True)
+def _border_matrix(g, t, n, phi_s, d1w):
+    """The border rows C (3, 3 Nf) of the banded unknowns, docs/model.md section 7.3:
+    sum_j g_k,j . f_f,j with f_f = (D1 T - N phi_s) t + (D1 N + T phi_s) n, i.e.
+    C[k, 3j] = (gt_k D1)_j + gn_k,j phi_s,j and C[k, 3j+1] = (gn_k D1)_j - gt_k,j phi_s,j,
+    gt = g . t, gn = g . n; the transposed stencil D1^T scattered row by row."""
+    nf, width = d1w.shape
+    h = (width - 1) // 2
+    C = np.zeros((3, 3 * nf))
+    for k in range(3):
+        for i in range(nf):
+            gt = g[k, i, 0] * t[i, 0] + g[k, i, 1] * t[i, 1] + g[k, i, 2] * t[i, 2]
+            gn = g[k, i, 0] * n[i, 0] + g[k, i, 1] * n[i, 1] + g[k, i, 2] * n[i, 2]
+            for m in range(max(0, h - i), min(width, nf + h - i)):
+                j = i + m - h
+                C[k, 3 * j] += gt * d1w[i, m]
+                C[k, 3 * j + 1] += gn * d1w[i, m]
+            C[k, 3 * i] += gn * phi_s[i]
+            C[k, 3 * i + 1] -= gt * phi_s[i]
+    return C
+
+
+@njit(cache=True)
+def _right_hand_side(u_d, t, n, phi_s, phi_e, active, d1w, d2w, xp, xn, mu):
+    """The right-hand side (3 Nf,) of docs/model.md section 7.1.
+
+    Base rows u^d(0).t(0), u^d(0).n(0); at the interior points the force balances'
+    xi_par (phi_s u_n - D1 u_t) and xi_perp (u_t phi_s + D1 u_n) (u_t = u^d.t,
+    u_n = u^d.n: sperm.hydro.slender.balance_projections) and the moment balance's
+    D2 phi_e + mu_a nbar - mu (phi_e - phi_e(0)) (``active`` = mu_a nbar).
+    """
+    nf = phi_e.shape[0]
+    proj = np.empty((3, nf))  # u_t, u_n, phi_e
+    for i in range(nf):
+        proj[0, i] = u_d[i, 0] * t[i, 0] + u_d[i, 1] * t[i, 1] + u_d[i, 2] * t[i, 2]
+        proj[1, i] = u_d[i, 0] * n[i, 0] + u_d[i, 1] * n[i, 1] + u_d[i, 2] * n[i, 2]
+        proj[2, i] = phi_e[i]
+    d1 = apply_stencil(d1w, proj[:2])
+    d2 = apply_stencil(d2w, proj[2:])[0]
+    rhs = np.zeros(3 * nf)
+    rhs[0] = proj[0, 0]
+    rhs[1] = proj[1, 0]
+    for i in range(1, nf - 1):
+        rhs[3 * i] = xp * (phi_s[i] * proj[1, i] - d1[0, i])
+        rhs[3 * i + 1] = xn * (proj[0, i] * phi_s[i] + d1[1, i])
+        rhs[3 * i + 2] = d2[i] + active[i] - mu * (phi_e[i] - phi_e[0])
+    return rhs
+
+
+@njit(cache=True)
+def _unknowns(z, Z, C, schur, t, n, phi_s, d1w):
+    """The border unknowns and the forces of a banded solution z = A^-1 rhs (docs §7.1).
+
+    border = -(D - C Z)^-1 C z, z <- z - Z border (C = 0, schur = 0: the clamp, border 0);
+    T, N, phidot from the interleaved z with phidot_0 = border[2], and
+    f_f = (D1 T - N phi_s) t + (D1 N + T phi_s) n. Returns (T, N, phidot, border, f_f).
+    """
+    nf = phi_s.shape[0]
+    cz = C @ z
+    border = -(schur @ cz)
+    z = z - Z @ border
+    tn = np.empty((2, nf))
+    phi_dot = np.empty(nf)
+    for i in range(nf):
+        tn[0, i] = z[3 * i]
+        tn[1, i] = z[3 * i + 1]
+        phi_dot[i] = z[3 * i + 2]
+    phi_dot[0] = border[2]
+    d1 = apply_stencil(d1w, tn)
+    f = np.empty((nf, 3))
+    for i in range(nf):
+        f_t = d1[0, i] - tn[1, i] * phi_s[i]
+        f_n = d1[1, i] + tn[0, i] * phi_s[i]
+        for c in range(3):
+            f[i, c] = f_t * t[i, c] + f_n * n[i, c]
+    return tn[0], tn[1], phi_dot, border, f
+
+
+@njit(cache=True)
+def _motor_rates(n_expl, delta_dot, h, eta, fbar, zeta, D, sub, diag, sup):
+    """dn_pm/dt (2, Nf) of the linearly implicit motors (docs/model.md section 5.2):
+
+    (1 - h dR/dn - h D L) dn/dt = R(n_expl) + D L n_expl for n_plus (row 0, upper
+    signs) and n_minus (row 1), R = eta (1 - n) - (1 - eta) n e^{fbar (1 -/+ zeta Ddot)}
+    and dR/dn = -eta - (1 - eta) e^{...} (sperm.dynein.reaction_and_slope), L the
+    no-flux Laplacian by its bands (sub, diag, sup); the tridiagonal system is
+    strictly diagonally dominant, so it is solved without pivoting (Thomas).
+    """
+    nf = delta_dot.shape[0]
+    out = np.empty((2, nf))
+    b = np.empty(nf)
+    c = np.empty(nf)
+    for row in range(2):
+        sign = 1.0 - 2.0 * row
+        n = n_expl[row]
+        for i in range(nf):
+            detach = (1.0 - eta) * np.exp(fbar * (1.0 - sign * zeta * delta_dot[i]))
+            react = eta * (1.0 - n[i]) - detach * n[i]
+            b[i] = 1.0 + h * (eta + detach)
+            out[row, i] = react
+        if D == 0.0:
+            for i in range(nf):
+                out[row, i] /= b[i]
+            continue
+        hd = h * D
+        for i in range(nf):
+            lap = diag[i] * n[i]
+            if i > 0:
+                lap += sub[i - 1] * n[i - 1]
+            if i < nf - 1:
+                lap += sup[i] * n[i + 1]
+            out[row, i] += D * lap
+            b[i] -= hd * diag[i]
+        # forward sweep on the bands (-hd sub, b, -hd sup), then back substitution
+        c[0] = -hd * sup[0] / b[0]
+        out[row, 0] /= b[0]
+        for i in range(1, nf):
+            a = -hd * sub[i - 1]
+            denom = b[i] - a * c[i - 1]
+            if i < nf - 1:
+                c[i] = -hd * sup[i] / denom
+            out[row, i] = (out[row, i] - a * out[row, i - 1]) / denom
+        for i in range(nf - 2, -1, -1):
+            out[row, i] -= c[i] * out[row, i + 1]
+    return out
+
+
+@njit(cache=True)
+def _step_powers(phi_dot, n_plus, n_minus, phi_new, n, f, mu_a, zeta, mu, w_energy, w):
+    """(P_a, P_d) of a step (:meth:`Swimmer.step_powers`, docs/model.md section 8b):
+    P_a = sum w'_i mu_a f_m,i dDelta_i/dt (sperm.dynein.active_force on the new shape),
+    P_d = sum w_i f_f,i . int_0^s dDelta/dt n ds' (the cumulative trapezoid)."""
+    nf = phi_dot.shape[0]
+    half_ds = 0.5 / (nf - 1)
+    p_a = 0.0
+    p_d = 0.0
+    rel = np.zeros(3)
+    prev = np.zeros(3)
+    for i in range(nf):
+        dd = phi_dot[i] - phi_dot[0]
+        f_m = mu_a * ((n_plus[i] - n_minus[i]) - zeta * (n_plus[i] + n_minus[i]) * dd) - mu * (
+            phi_new[i] - phi_new[0])
+        p_a += w_energy[i] * (f_m * dd)
+        dot = 0.0
+        for c in range(3):
+            cur = dd * n[i, c]
+            if i > 0:
+                rel[c] += half_ds * (cur + prev[c])
+            prev[c] = cur
+            dot += f[i, c] * rel[c]
+        p_d += w[i] * dot
+    return p_a, p_d
+
+
 @dataclass
 class Solution:
     """One solve of the coupled system (docs/model.md section 7), lab frame.
@@ -179,7 +374,8 @@ class System:
 
     Geometry of the state (phi, x0, x, t, n, phi_s), mu_a nbar (``active``),
     the banded LU (lu, piv), Z = A^-1 B for the border columns, and for a free
-    swimmer the border rows C and the inverse 3 x 3 Schur complement (D - C Z)^-1.
+    swimmer the border rows C and the inverse 3 x 3 Schur complement (D - C Z)^-1
+    (both zero for the clamped base, whose border unknowns are zero).
     """
 
     phi: np.ndarray
@@ -192,8 +388,8 @@ class System:
     lu: np.ndarray
     piv: np.ndarray
     Z: np.ndarray
-    C: np.ndarray | None
-    schur: np.ndarray | None
+    C: np.ndarray
+    schur: np.ndarray
 
 
 class Swimmer:
@@ -229,7 +425,6 @@ class Swimmer:
         self.w = flagellum.s_weight(nf)
         self._d1 = flagellum.first_derivative(nf)
         self._d2 = flagellum.second_derivative(nf)
-        self._d1_dense = self._d1.to_dense()
         # the no-flux Laplacian's three bands: row i has sub[i-1] n_{i-1} + diag[i] n_i
         # + sup[i] n_{i+1} (sperm.dynein.diffusion_operator)
         lap = dynein.diffusion_operator(nf).weights
@@ -403,10 +598,7 @@ class Swimmer:
         nf = self.nf
         phi = np.array(phi, dtype=np.float64)
         x0 = np.array(x0, dtype=np.float64)
-        phi_s = self._d1(phi)
-        t = flagellum.tangent(phi)
-        n = flagellum.normal(phi)
-        x = flagellum.shape(phi, x0)
+        phi_s, t, n, x = _frame(phi, x0, self._d1.weights)
         c_active = self.mu_a * p.zeta * (n_plus + n_minus)
         ab = self._assemble(phi_s, self._d2(phi), c_active, gamma)
         lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
@@ -420,9 +612,9 @@ class Swimmer:
         Z, _ = lapack.dgbtrs(lu, self._l, self._u, B, piv)
         if self.free:
             C, D = self._border_rows(phi, phi_s, t, n, x, x0)
-            schur = np.linalg.inv(D - C @ Z)
-        else:  # clamped: v_t0 = v_n0 = phidot_0 = 0
-            C, schur = None, None
+            schur = _inverse3(D - C @ Z)
+        else:  # clamped: v_t0 = v_n0 = phidot_0 = 0 (a zero border)
+            C, schur = np.zeros((3, self._n_band)), np.zeros((3, 3))
         return System(
             phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=self.mu_a * (n_plus - n_minus),
             lu=lu, piv=piv, Z=Z, C=C, schur=schur,
@@ -436,31 +628,13 @@ class Swimmer:
         phi_expl_ss + mu_a nbar - mu (phi_expl - phi_expl(0)).
         """
         p = self.params
-        nf = self.nf
-        t, n = sys_.t, sys_.n
-        rhs = np.zeros(self._n_band)
-        tan_u, nor_u = slender.balance_projections(sys_.phi, u_d, (t, n, sys_.phi_s))
-        rhs[0] = u_d[0] @ t[0]
-        rhs[1] = u_d[0] @ n[0]
-        inner = slice(1, nf - 1)
-        rhs[3 : 3 * (nf - 1) : 3] = p.xi_par * tan_u[inner]
-        rhs[4 : 3 * (nf - 1) : 3] = p.xi_perp * nor_u[inner]
-        rhs[5 : 3 * (nf - 1) : 3] = (
-            self._d2(phi_expl)[inner] + sys_.active[inner] - p.mu * dynein.sliding(phi_expl)[inner]
-        )
+        t, n, phi_s = sys_.t, sys_.n, sys_.phi_s
+        rhs = _right_hand_side(np.asarray(u_d, dtype=np.float64), t, n, phi_s,
+                               np.asarray(phi_expl, dtype=np.float64), sys_.active,
+                               self._d1.weights, self._d2.weights, p.xi_par, p.xi_perp, p.mu)
         z, _ = lapack.dgbtrs(sys_.lu, self._l, self._u, rhs, sys_.piv)
-        if sys_.C is not None:
-            border = -(sys_.schur @ (sys_.C @ z))
-            z = z - sys_.Z @ border
-        else:
-            border = np.zeros(3)
-        tension = z[0::3]
-        normal_force = z[1::3]
-        phi_dot = z[2::3]
-        phi_dot[0] = border[2]
-        phi_s = sys_.phi_s
-        f_t = self._d1(tension) - normal_force * phi_s
-        f_n = self._d1(normal_force) + tension * phi_s
+        tension, normal_force, phi_dot, border, f_flagellum = _unknowns(
+            z, sys_.Z, sys_.C, sys_.schur, t, n, phi_s, self._d1.weights)
         v_t0, v_n0 = float(border[0]), float(border[1])
         return Solution(
             phi=sys_.phi,
@@ -475,7 +649,7 @@ class Swimmer:
             v_t0=v_t0,
             v_n0=v_n0,
             base_velocity=v_t0 * t[0] + v_n0 * n[0],
-            f_flagellum=f_t[:, None] * t + f_n[:, None] * n,
+            f_flagellum=f_flagellum,
         )
 
     def solve(
@@ -500,24 +674,20 @@ class Swimmer:
         f_f,j = (D1 T - N phi_s) t + (D1 N + T phi_s) n in the banded unknowns.
         """
         g = self.coupling.border_weights(rotation(phi[0]), t, n, x, x0, self.w)
-        gt = np.einsum("kij,ij->ki", g, t)
-        gn = np.einsum("kij,ij->ki", g, n)
-        C = np.zeros((3, self._n_band))
-        C[:, 0::3] = gt @ self._d1_dense + gn * phi_s
-        C[:, 1::3] = gn @ self._d1_dense - gt * phi_s
-        return C, self.coupling.resistance
+        return _border_matrix(g, t, n, phi_s, self._d1.weights), self.coupling.resistance
 
     # -- head tractions and the disturbance velocity ------------------------------
-    def head_traction(self, sol: Solution) -> np.ndarray:
+    def head_traction(self, sol: Solution, precision: str = "double") -> np.ndarray:
         """Head tractions on the fluid in the BODY frame, (Nh, 3) (zeros if clamped).
 
         f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f]
-        (sperm.hydro.coupling.HeadCoupling.traction). Rotate to the lab frame with
+        (sperm.hydro.coupling.HeadCoupling.traction; ``precision`` "single" applies
+        A_hh^-1 in float32, as the time step's u^d does). Rotate to the lab frame with
         ``f @ sol.rotation.T``.
         """
         if not self.free:
             return np.zeros((self.head_area.shape[0], 3))
-        return self.coupling.traction(sol)
+        return self.coupling.traction(sol, precision)
 
     def disturbance(self, sol: Solution, f_head_body: np.ndarray) -> np.ndarray:
         """u^d = K[f_f] + H[f_h] at the grid points, (Nf, 3), lab frame (paper Eq. (17)).
@@ -541,18 +711,18 @@ class Swimmer:
         phi_expl + h phidot; the motor kinetics then use the new sliding rate and
         treat the (linear in n) reaction and diffusion implicitly. Returns
         (dy/dt, a function giving the u^d of the new forces, which the stepper
-        calls for accepted steps only) and keeps the solution in ``last_solution``
+        calls for accepted steps only; its head tractions apply A_hh^-1 in float32,
+        3e-8 relative, docs/model.md section 7.3) and keeps the solution in ``last_solution``
         and its powers in ``last_powers``.
         """
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
         phi_e, np_e, nm_e, _ = self.unpack(y_expl)
         sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h), lag, phi_e)
-        delta_dot = dynein.sliding_rate(sol.phi_dot)
-        ndot = [self._motor_rate(ne, sign, delta_dot, h) for ne, sign in ((np_e, 1), (nm_e, -1))]
+        ndot = self.motor_rates(np.stack((np_e, nm_e)), dynein.sliding_rate(sol.phi_dot), h)
         self.last_solution = sol
         self.last_powers = self.step_powers(sol, n_plus, n_minus, phi_e + h * sol.phi_dot)
         ydot = self.pack(sol.phi_dot, ndot[0], ndot[1], sol.base_velocity)
-        return ydot, lambda: self.disturbance(sol, self.head_traction(sol))
+        return ydot, lambda: self.disturbance(sol, self.head_traction(sol, "single"))
 
     def step_powers(self, sol: Solution, n_plus, n_minus, phi_new) -> tuple[float, float]:
         """(P_a, P_d) of a step's solution, as its balances hold them (docs/model.md §8b).
@@ -569,33 +739,25 @@ class Swimmer:
         cumulative trapezoid of dDelta/dt n. Their step-by-step time integrals are
         the run's active and dissipated work.
         """
-        delta_dot = dynein.sliding_rate(sol.phi_dot)
-        f_m = dynein.active_force(n_plus, n_minus, dynein.sliding(phi_new), delta_dot, self._active)
-        p_a = float(self.energy_weight @ (f_m * delta_dot))
-        relative = flagellum.cumulative_integral(delta_dot[:, None] * sol.n, axis=0)
-        p_d = float(self.w @ np.einsum("ij,ij->i", sol.f_flagellum, relative))
-        return p_a, p_d
+        a = self._active
+        p_a, p_d = _step_powers(sol.phi_dot, np.asarray(n_plus, dtype=np.float64),
+                                np.asarray(n_minus, dtype=np.float64),
+                                np.asarray(phi_new, dtype=np.float64), sol.n, sol.f_flagellum,
+                                a.mu_a, a.zeta, a.mu, self.energy_weight, self.w)
+        return float(p_a), float(p_d)
 
-    def _motor_rate(self, n_expl, filament, delta_dot, h):
-        """dn/dt with n_new = n_expl + h dn/dt in the (linear) reaction and diffusion:
+    def motor_rates(self, n_expl: np.ndarray, delta_dot: np.ndarray, h: float) -> np.ndarray:
+        """dn_pm/dt (2, Nf) with n_new = n_expl + h dn/dt in the (linear) reaction and
+        diffusion, n_expl = (n_plus, n_minus) (2, Nf) (docs/model.md section 5.2):
 
         (1 - h dR/dn - h D L) dn/dt = R(n_expl) + D L n_expl, L the no-flux Laplacian,
-        a tridiagonal system (LAPACK dgtsv).
+        a tridiagonal system per filament (compiled, :func:`_motor_rates`).
         """
-        react, dr_dn = dynein.reaction_and_slope(n_expl, filament, delta_dot, self.params)
-        D = self.params.D
-        if D == 0.0:
-            return react / (1.0 - h * dr_dn)
+        p = self.params
         sub, diag, sup = self._diffusion
-        rhs = react + D * diag * n_expl
-        rhs[1:] += D * sub * n_expl[:-1]
-        rhs[:-1] += D * sup * n_expl[1:]
-        hd = h * D
-        _, _, _, ndot, info = lapack.dgtsv(-hd * sub, 1.0 - h * dr_dn - hd * diag, -hd * sup,
-                                           rhs, overwrite_b=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"the motor update is singular (dgtsv info = {info})")
-        return ndot
+        return _motor_rates(np.asarray(n_expl, dtype=np.float64),
+                            np.asarray(delta_dot, dtype=np.float64), float(h), p.eta, p.fbar,
+                            p.zeta, p.D, sub, diag, sup)
 
     # -- diagnostics -----------------------------------------------------------------
     def record(self, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:

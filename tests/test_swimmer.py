@@ -434,3 +434,99 @@ def test_fine_head_mesh_starts_and_steps_with_a_coarse_flagellum():
     ds = sim.run(0.05)
     assert np.all(np.isfinite(ds.phi.values))
     assert abs(float(ds.phi.values[-1, -1] - ds.phi.values[0, -1])) < 0.1
+
+
+# -- the compiled rows of the step (issue 13) against the package's primitives ----------
+def test_compiled_frame_is_the_flagellum_frame(rng):
+    """swimmer._frame's phi_s, t, n, x are sperm.flagellum's d_ds, tangent, normal, shape."""
+    from sperm import flagellum
+    from sperm.swimmer import _frame
+
+    nf = 37
+    phi = np.cumsum(rng.normal(scale=0.3, size=nf))
+    x0 = rng.normal(size=3)
+    phi_s, t, n, x = _frame(phi, x0, flagellum.first_derivative(nf).weights)
+    np.testing.assert_allclose(phi_s, flagellum.d_ds(phi), rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(t, flagellum.tangent(phi), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(n, flagellum.normal(phi), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(x, flagellum.shape(phi, x0), rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("D", [0.0, 0.02])
+def test_motor_rates_solve_the_linearly_implicit_kinetics(rng, D):
+    """(1 - h dR/dn - h D L) ndot = R(n) + D L n for both filaments (docs/model.md §5.2),
+    with R, dR/dn of sperm.dynein and its no-flux Laplacian L."""
+    from sperm import dynein
+
+    p = FREE.replace(D=D)
+    sw = Swimmer(p)
+    nf = sw.nf
+    n_expl = p.n0 * (1.0 + 0.3 * rng.random((2, nf)))
+    delta_dot = rng.normal(scale=2.0, size=nf)
+    delta_dot[0] = 0.0
+    h = 3e-3
+    ndot = sw.motor_rates(n_expl, delta_dot, h)
+    lap = dynein.diffusion_operator(nf)
+    for row, filament in ((0, 1), (1, -1)):
+        react, slope = dynein.reaction_and_slope(n_expl[row], filament, delta_dot, p)
+        lhs = ndot[row] - h * slope * ndot[row] - h * D * lap(ndot[row])
+        rhs = react + D * lap(n_expl[row])
+        np.testing.assert_allclose(lhs, rhs, rtol=1e-12, atol=1e-12 * np.abs(rhs).max())
+
+
+def test_inverse3_inverts_badly_scaled_matrices(rng):
+    """The Schur complement's 3 x 3 inverse (swimmer._inverse3) against LAPACK, with
+    rows and columns of very different sizes (the border's units)."""
+    from sperm.swimmer import _inverse3
+
+    for _ in range(20):
+        scale = 10.0 ** rng.uniform(-4, 4, size=3)
+        m = scale[:, None] * rng.normal(size=(3, 3)) * scale[None, ::-1]
+        np.testing.assert_allclose(_inverse3(m) @ m, np.eye(3), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(_inverse3(m), np.linalg.inv(m), rtol=1e-9,
+                                   atol=1e-12 * np.abs(np.linalg.inv(m)).max())
+
+
+def test_border_weights_are_the_adjoint_of_the_flagellum_to_head_rule(rng):
+    """sum_j g_k,j . f_j = sum_j w_j b_k,j . f_j - q_k . (A_hf f) for any f (docs §7.3):
+    the border rows apply the transpose of the junction rule's sources (A_hf)."""
+    from flowviz.base.kernels import stokeslet_sum
+    from sperm import flagellum
+    from sperm.hydro.coupling import ez_cross
+    from sperm.swimmer import rotation
+
+    sw = Swimmer(FREE)
+    c = sw.coupling
+    nf = sw.nf
+    phi = 0.5 * np.sin(3.0 * sw.s) + 0.3
+    x0 = np.array([0.2, -0.1, 0.0])
+    t, n, x = flagellum.tangent(phi), flagellum.normal(phi), flagellum.shape(phi, x0)
+    R = rotation(phi[0])
+    g = c.border_weights(R, t, n, x, x0, sw.w)
+    f = rng.normal(size=(nf, 3))
+    f[:, 2] = 0.0
+    points, fb = c.rule.sources((x - x0) @ R + c.junction, f @ R)
+    a_hf = stokeslet_sum(c.collocation, points, fb, parallel=False)  # body frame
+    base = [np.broadcast_to(t[0], (nf, 3)), np.broadcast_to(n[0], (nf, 3)), ez_cross(x - x0)]
+    for k in range(3):
+        expected = sw.w @ np.sum(base[k] * f, axis=1) - np.sum(c.q[k] * a_hf)
+        assert abs(np.sum(g[k] * f) - expected) < 1e-12 * np.abs(g[k]).sum() * np.abs(f).max()
+
+
+def test_head_traction_in_float32_is_the_double_product(free_run):
+    """HeadCoupling.traction applies A_hh^-1 in float32 with float64 sums: within 1e-6
+    of the float64 product (the per-step tractions, docs/model.md §7.3)."""
+    from sperm.hydro.coupling import _matvec
+
+    sim, _ = free_run
+    sw = sim.swimmer
+    phi, n_plus, n_minus, x0 = sw.unpack(sim.stepper.y)
+    sol = sw.solve(phi, n_plus, n_minus, x0, sim.stepper.lag)
+    f32 = sw.head_traction(sol, "single").ravel()
+    f64 = sw.head_traction(sol).ravel()
+    c = sw.coupling
+    assert c.A_inv32.dtype == np.float32
+    incident = np.linalg.solve(c.A_inv, f64)  # the field both were applied to
+    np.testing.assert_allclose(_matvec(c.A_inv, incident), f64, rtol=0,
+                               atol=1e-12 * np.abs(f64).max())
+    assert 0.0 < np.abs(f32 - f64).max() < 1e-6 * np.abs(f64).max()

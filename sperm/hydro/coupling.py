@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from flowviz.base import checks
 from flowviz.base.kernels import Sources3, stokeslet_sum, stokeslet_sum3_packed
 
 __all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule", "ez_cross"]
@@ -39,10 +40,12 @@ def ez_cross(v: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, fastmath={"reassoc", "contract"})
 def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """a @ x, serial (the time step must not start BLAS threads on a shared machine).
+    """a @ x for a float64 or float32 matrix a and a float64 x, summed in float64; serial
+    (the time step must not start BLAS threads on a shared machine).
 
     'reassoc' lets LLVM vectorise the row sums (measured 1.9x at 3Nh = 960, 25 GB/s
-    from the matrix; the sums change at round-off, 7e-16 relative).
+    from the matrix; the sums change at round-off, 7e-16 relative). The product is
+    memory-bound: a float32 a halves its traffic (docs/model.md section 7.3).
     """
     m, n = a.shape
     out = np.zeros(m)
@@ -112,15 +115,52 @@ class JunctionRule:
 
     def points(self, xb: np.ndarray) -> np.ndarray:
         """The points of :meth:`sources`, (Nf + Q, 3): the nodes, then the first panel's."""
-        return np.concatenate([xb, xb[0] + self.panel_sigma[:, None] * (xb[1] - xb[0])])
+        return _rule_points(np.ascontiguousarray(xb, dtype=np.float64), self.panel_sigma)
 
-    def transpose(self, values: np.ndarray) -> np.ndarray:
-        """Adjoint of the forces of :meth:`sources`: (..., Nf + Q, 3) at its points ->
-        (..., Nf, 3) (leading axes: several fields at once)."""
-        nf = self.nf
-        out = self.node_weight[:, None] * values[..., :nf, :]
-        out[..., :2, :] += self.panel_split @ values[..., nf:, :]
-        return out
+
+@njit(cache=True)
+def _rule_points(xb, sigma):
+    """:meth:`JunctionRule.points`: xb (Nf, 3), then xb_0 + sigma_q (xb_1 - xb_0)."""
+    nf, q = xb.shape[0], sigma.shape[0]
+    out = np.empty((nf + q, 3))
+    out[:nf] = xb
+    for j in range(q):
+        for c in range(3):
+            out[nf + j, c] = xb[0, c] + sigma[j] * (xb[1, c] - xb[0, c])
+    return out
+
+
+@njit(cache=True)
+def _border_weights(p, t0, n0, x, x0, s_weight, node_weight, panel_split, R):
+    """w_j g_k(x_j) (3, Nf, 3) of :meth:`HeadCoupling.border_weights` from the sums
+    P_k (3, Nf + Q, 3) at the points of :meth:`JunctionRule.sources` (body frame).
+
+    g_0 = t(0), g_1 = n(0), g_2 = e_z x (x_j - x0), times w_j, minus R applied to the
+    adjoint of the rule's forces: node_weight_j P_k,j, plus on the first panel's two
+    nodes sum_q panel_split[j, q] P_k,Nf+q (the chord's linear interpolation).
+    """
+    nf, q = x.shape[0], panel_split.shape[1]
+    g = np.empty((3, nf, 3))
+    v = np.empty(3)
+    for j in range(nf):
+        w = s_weight[j]
+        for c in range(3):
+            g[0, j, c] = w * t0[c]
+            g[1, j, c] = w * n0[c]
+        g[2, j, 0] = -w * (x[j, 1] - x0[1])
+        g[2, j, 1] = w * (x[j, 0] - x0[0])
+        g[2, j, 2] = 0.0
+    for k in range(3):
+        for j in range(nf):
+            for c in range(3):
+                v[c] = node_weight[j] * p[k, j, c]
+            if j < 2:
+                for m in range(q):
+                    for c in range(3):
+                        v[c] += panel_split[j, m] * p[k, nf + m, c]
+            for c in range(3):
+                g[k, j, c] -= R[c, 0] * v[0] + R[c, 1] * v[1] + R[c, 2] * v[2]
+    return g
 
 
 class HeadCoupling:
@@ -154,6 +194,8 @@ class HeadCoupling:
         self.arm = head.centroids - self.junction
         # inverse of the deflated single layer (docs §3.4, §7.3), C order for _matvec
         self.A_inv = np.ascontiguousarray(head.A_inv)
+        #: its float32 copy, which the per-step tractions apply (:meth:`traction`)
+        self.A_inv32 = np.ascontiguousarray(head.A_inv32)
         nh = head.n_triangles
         functionals = np.zeros((3, nh, 3))
         functionals[0, :, 0] = head.areas
@@ -202,30 +244,32 @@ class HeadCoupling:
         (3, Nf, 3) float array
             w_j g_k(x_j), lab frame; S R is :attr:`resistance`.
         """
-        g = np.empty((3, x.shape[0], 3))
-        g[0] = t[0]
-        g[1] = n[0]
-        g[2] = ez_cross(x - x0)
-        g *= s_weight[None, :, None]
         if self.nonlocal_:  # the three P_k in one pass over the pairs
             points = self.rule.points((x - x0) @ R + self.junction)
             p = stokeslet_sum3_packed(points, self.q_sources, parallel=False)
-            g -= self.rule.transpose(p) @ R.T
-        return g
+        else:
+            p = np.zeros((3, x.shape[0] + self.rule.panel_sigma.shape[0], 3))
+        return _border_weights(p, t[0], n[0], x, x0, s_weight, self.rule.node_weight,
+                               self.rule.panel_split, R)
 
-    def traction(self, sol) -> np.ndarray:
+    def traction(self, sol, precision: str = "double") -> np.ndarray:
         """Head tractions on the fluid in the BODY frame, (Nh, 3).
 
         f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f],
         paper Eqs. (27), (29);
         A_hf f_f = sum_j w_j G(x_h - x_j) f_f,j. Rotate to the lab frame with
-        ``f @ sol.rotation.T``.
+        ``f @ sol.rotation.T``. ``precision`` "single" applies A_hh^-1 in its float32
+        copy, summed in float64: about 3e-8 relative to the float64 product (entries
+        rounded to 2^-24, errors of random sign) at half the memory traffic of this
+        memory-bound product, for the time step's disturbance velocity; "double"
+        (the records) keeps the cell force- and torque-free to round-off.
         """
+        a_inv = self.A_inv if checks.precision(precision) == "double" else self.A_inv32
         R = sol.rotation
         rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * self.spin
         u = self.scale * rigid
         if self.nonlocal_:
             points, fb = self.rule.sources(self.body_points(sol), sol.f_flagellum @ R)
             u = u - stokeslet_sum(self.collocation, points, fb, parallel=False)
-        return _matvec(self.A_inv, np.ascontiguousarray(u).ravel()).reshape(-1, 3)
+        return _matvec(a_inv, np.ascontiguousarray(u).ravel()).reshape(-1, 3)
 
