@@ -72,7 +72,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
         "banded LU + Schur (incl. border rows)": lambda: sw.system(
             phi, n_plus, n_minus, x0, gamma=2 * p.dt / 3),
         "right-hand side + solve": lambda: sw.solve_system(system, lag, phi),
-        "head traction (sum + A^-1 product)": lambda: sw.head_traction(sol),
+        "head traction (sum + A^-1 product)": lambda: sw.head_traction(sol, "single"),
         "non-local K": lambda: slender.nonlocal_operator(sol.x, sol.phi, sol.f_flagellum),
         "head on flagellum (single layer)": lambda: sw.head.single_layer(
             xb, f_hb, parallel=False),

@@ -439,7 +439,7 @@ class SingleLayer:
         out = np.zeros((x.shape[0], 3, 3) if gradient else (x.shape[0], 3))
         regular = ~on_surface
         if regular.any():
-            sources = np.repeat(f, self._q, axis=0) * self.weights[:, None]
+            sources = (f[:, None, :] * self.weights.reshape(-1, self._q, 1)).reshape(-1, 3)
             out[regular] = kernel(x[regular], self.points, sources, parallel=bool(parallel))
         if pair_target.size == 0:
             return out
@@ -465,13 +465,9 @@ class SingleLayer:
         Only polar pairs are searched: a point of element e lies within 2 h_e / 3 of
         its centroid, so such a target is at D < POLAR_FACTOR h_e from it.
         """
-        polar = ratio < _quadrature.POLAR_FACTOR
-        pt, pe = pair_target[polar], pair_element[polar]
-        own = self.points.reshape(self.n_triangles, self._q, 3)[pe]
-        gap2 = np.sum((x[pt, None, :] - own) ** 2, axis=2).min(axis=1, initial=np.inf)
-        on_surface = np.zeros(x.shape[0], dtype=bool)
-        on_surface[pt[gap2 < (_quadrature.ON_SURFACE * float(self.edges.min())) ** 2]] = True
-        return on_surface
+        limit = _quadrature.ON_SURFACE * float(self.edges.min())
+        return _on_surface_loop(x, self.points, self._q, pair_target, pair_element,
+                                ratio < _quadrature.POLAR_FACTOR, limit * limit)
 
     def _add_mid_corrections(self, x, f, pair_target, pair_element, segments_kernel,
                              out) -> None:
@@ -508,6 +504,24 @@ class SingleLayer:
             self._axes)
         corr = grad if gradient else velocity
         out[targets] += corr if scale == 1.0 else scale ** (2 if gradient else 1) * corr
+
+
+@njit(cache=True)
+def _on_surface_loop(x, points, q, pair_target, pair_element, polar, limit2):
+    """SingleLayer._on_surface: the targets of polar pairs with one of the q regular
+    points of their element (points[q e : q (e + 1)]) closer than sqrt(limit2)."""
+    on_surface = np.zeros(x.shape[0], dtype=np.bool_)
+    for p in range(pair_target.shape[0]):
+        i = pair_target[p]
+        if not polar[p] or on_surface[i]:
+            continue
+        for k in range(q * pair_element[p], q * (pair_element[p] + 1)):
+            d2 = ((x[i, 0] - points[k, 0]) ** 2 + (x[i, 1] - points[k, 1]) ** 2
+                  + (x[i, 2] - points[k, 2]) ** 2)
+            if d2 < limit2:
+                on_surface[i] = True
+                break
+    return on_surface
 
 
 def _pair_blocks(targets, pair_target, pts, wts, offsets) -> np.ndarray:
