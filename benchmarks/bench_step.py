@@ -67,8 +67,8 @@ def bench(nf: int, nh: int, steps: int) -> None:
     reps = max(5, 2000 // nf)
 
     parts = {
-        "border rows (3 fields, one Stokeslet pass)": lambda: sw._border_rows(
-            sol.phi, sol.phi_s, sol.t, sol.n, sol.x, sol.x0),
+        "border weights (3 fields, one Stokeslet pass)": lambda: sw.coupling.border_weights(
+            sol.rotation, sol.t, sol.n, sol.x, sol.x0, sw.w),
         "banded LU + Schur (incl. border rows)": lambda: sw.system(
             phi, n_plus, n_minus, x0, gamma=2 * p.dt / 3),
         "right-hand side + solve": lambda: sw.solve_system(system, lag, phi),

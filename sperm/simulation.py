@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from flowviz.base import checks
 from flowviz.base.contract import STATIC, TIME_SERIES, coordinates, run_attrs
@@ -41,6 +42,20 @@ BOUND = 0.5
 #: the flagellum's contact with the head is checked every CONTACT_EVERY steps (and
 #: when a step fails): a node moves by about CONTACT_EVERY dt |v| < 0.01 L in between
 CONTACT_EVERY = 10
+
+
+@njit(cache=True)
+def _state_summary(y, lag, lo, hi):
+    """(all of y and lag finite, min and max of y[lo:hi]) in one pass: what
+    :meth:`Simulation._check` tests after every step (the bound motor fractions n_pm)."""
+    for v in y:
+        if not np.isfinite(v):
+            return False, 0.0, 0.0
+    for v in lag.ravel():
+        if not np.isfinite(v):
+            return False, 0.0, 0.0
+    n = y[lo:hi]
+    return True, n.min(), n.max()
 
 
 class SimulationError(RuntimeError):
@@ -368,18 +383,17 @@ class Simulation:
         """SimulationError if the state is not finite, the motor fractions left their
         bounds, or (every CONTACT_EVERY steps, or if ``contact``) the flagellum entered
         the head."""
-        y, lag = self.stepper.y, self.stepper.lag
         nf = self.params.Nf
         bad = None
         if contact is None:
             contact = self.step_count % CONTACT_EVERY == 0
-        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(lag))):
+        finite, n_min, n_max = _state_summary(self.stepper.y, self.stepper.lag, nf, 3 * nf)
+        if not finite:
             bad = "the state is not finite"
         else:
-            n = y[nf : 3 * nf]
-            if n.min() < -BOUND or n.max() > 1.0 + BOUND:
-                bad = f"bound motor fractions left [{-BOUND}, {1 + BOUND}] (min {n.min():.3g}, " \
-                      f"max {n.max():.3g})"
+            if n_min < -BOUND or n_max > 1.0 + BOUND:
+                bad = f"bound motor fractions left [{-BOUND}, {1 + BOUND}] (min {n_min:.3g}, " \
+                      f"max {n_max:.3g})"
             elif contact:
                 bad = self._contact()
         if bad is not None:
@@ -482,9 +496,11 @@ class Simulation:
             self.step_count += 1
             raise SimulationError(self._blowup_message(self._contact() or str(err))) from err
         self.step_count += 1
-        powers = np.array(self.swimmer.last_powers)
-        self._work[:2] += 0.5 * h * (self._work[2:] + powers)  # trapezoid over the step
-        self._work[2:] = powers
+        p_a, p_d = self.swimmer.last_powers
+        work, half = self._work, 0.5 * h
+        work[0] += half * (work[2] + p_a)  # trapezoid over the step
+        work[1] += half * (work[3] + p_d)
+        work[2], work[3] = p_a, p_d
         if n_left == 1 and abs(h - remaining) <= 1e-9 * h:
             self._time = target  # exactly on the save time or t_end
         else:

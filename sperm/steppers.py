@@ -57,6 +57,7 @@ from collections.abc import Callable, Sequence
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from sperm.params import ParameterError
 
@@ -166,13 +167,32 @@ class SBDF2(Scheme):
         return ((1.0 + w) ** 2 / d, -(w * w) / d), (1.0 + w) / d, (1.0 + w, -w)
 
 
-def _combine(weights: Sequence[float], values: Sequence) -> np.ndarray:
-    out = weights[0] * values[0]
-    for wj, vj in zip(weights[1:], values[1:], strict=True):
-        out = out + wj * vj
+@njit(cache=True)
+def _combine(weights, values):
+    """sum_j weights_j values_j (the combinations of Eqs. (8.1), (8.2), (8.4)), compiled:
+    a tuple of floats and a tuple of C-contiguous float64 arrays of one shape, summed
+    left to right as w_0 v_0 + w_1 v_1 + ... (the numpy expression, bit for bit)."""
+    out = np.empty_like(values[0])
+    acc = out.ravel()
+    first = values[0].ravel()
+    for i in range(acc.shape[0]):
+        acc[i] = weights[0] * first[i]
+    for j in range(1, len(values)):
+        vj = values[j].ravel()
+        for i in range(acc.shape[0]):
+            acc[i] = acc[i] + weights[j] * vj[i]
     return out
 
 
+@njit(cache=True)
+def _milne(y_new, weights, ys, c):
+    """Milne's estimate c (y_new - y_pred) of Eq. (8.2), y_pred = sum_j weights_j ys_j
+    (:func:`_combine`), c = r/(1 + r)."""
+    pred = _combine(weights, ys)
+    est = np.empty_like(y_new)
+    for i in range(est.shape[0]):
+        est[i] = c * (y_new[i] - pred[i])
+    return est
 
 
 def _extrapolation_weights(times: Sequence[float], t: float) -> list[float]:
@@ -230,7 +250,8 @@ class Stepper:
         self.dt = float(dt)
         self.tol = float(tol)
         keep = scheme.steps + 1
-        self.history = [(np.array(y, dtype=np.float64), np.array(lag, dtype=np.float64))
+        self.history = [(np.array(y, dtype=np.float64, order="C"),
+                         np.array(lag, dtype=np.float64, order="C"))
                         for y, lag in history][-keep:]
         n_steps = len(self.history) - 1
         sizes = [self.dt] * n_steps if step_sizes is None else [float(h) for h in step_sizes]
@@ -250,7 +271,7 @@ class Stepper:
         if lag_points is None:
             lag_points = [(0.0, self.history[-1][1])]
         #: (age, value) of the last evaluations of the lag, newest first (Eq. (8.4))
-        self.lag_points = [(float(a), np.array(v, dtype=np.float64))
+        self.lag_points = [(float(a), np.array(v, dtype=np.float64, order="C"))
                            for a, v in lag_points][: scheme.order]
         #: how many times the problem's lag was evaluated
         self.n_lag_evaluations = 0
@@ -281,15 +302,15 @@ class Stepper:
         sizes = [h, *self.step_sizes[::-1]]
         ratios = [sizes[j] / sizes[j + 1] for j in range(len(past) - 1)]
         alpha, gamma, extrap = self.scheme.coefficients(ratios)
-        ys = [y for y, _ in past]
-        lags = [lag for _, lag in past]
-        y_expl = _combine(alpha, ys[: len(alpha)])
-        y_star = _combine(extrap, ys[: len(extrap)])
+        ys = tuple(y for y, _ in past)
+        y_expl = _combine(tuple(alpha), ys[: len(alpha)])
+        y_star = _combine(tuple(extrap), ys[: len(extrap)])
         if self.lag_interval > 0.0:
             ages = [-(a + h) for a, _ in self.lag_points]
-            lag = _combine(_extrapolation_weights(ages, 0.0), [v for _, v in self.lag_points])
+            lag = _combine(tuple(_extrapolation_weights(ages, 0.0)),
+                           tuple(v for _, v in self.lag_points))
         else:
-            lag = _combine(extrap, lags[: len(extrap)])
+            lag = _combine(tuple(extrap), tuple(lag for _, lag in past[: len(extrap)]))
         hg = gamma * h
         if self.prepare is not None:
             self.prepare(h)
@@ -310,12 +331,12 @@ class Stepper:
             self.n_lag_evaluations += 1
             if self.lag_interval > 0.0:
                 older = [(a + h, v) for a, v in self.lag_points]
-                self.lag_points = [(0.0, np.asarray(lag_new, dtype=np.float64)), *older][
+                self.lag_points = [(0.0, np.require(lag_new, np.float64, "C")), *older][
                     : self.scheme.order]
         else:
             lag_new = lag_used
             self.lag_points = [(a + h, v) for a, v in self.lag_points]
-        self.history.append((y_new, np.asarray(lag_new, dtype=np.float64)))
+        self.history.append((y_new, np.require(lag_new, np.float64, "C")))
         self.step_sizes.append(h)
         keep = self.scheme.steps + 1
         del self.history[:-keep]
@@ -328,10 +349,9 @@ class Stepper:
         times = [0.0]
         for size in self.step_sizes[::-1][:order]:
             times.append(times[-1] - size)
-        ys = [y for y, _ in self.history[::-1][: order + 1]]
-        y_pred = _combine(_extrapolation_weights(times, h), ys)
+        ys = tuple(y for y, _ in self.history[::-1][: order + 1])
         r = gamma * h / (h - times[-1])
-        return (r / (1.0 + r)) * (y_new - y_pred)
+        return _milne(y_new, tuple(_extrapolation_weights(times, h)), ys, r / (1.0 + r))
 
     def step(self, h: float | None = None) -> np.ndarray:
         """One step of Eq. (8.1) of size h (default dt), always accepted; the new state."""

@@ -33,7 +33,7 @@ from flowviz.quadrature import HEAD_RULE, SingleLayer
 from sperm import dynein, flagellum
 from sperm.flagellum import apply_stencil
 from sperm.hydro import slender
-from sperm.hydro.coupling import HeadCoupling, JunctionRule, ez_cross
+from sperm.hydro.coupling import HeadCoupling, JunctionRule, _border_weights, ez_cross
 from sperm.params import Params
 
 __all__ = ["Solution", "Swimmer", "System", "bending_energy", "energy_weight", "rotation"]
@@ -127,18 +127,6 @@ def _row_stencils(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu):
 
 
 @njit(cache=True)
-def _banded_system(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu, flat_src,
-                   flat_dst, n_rows):
-    """:func:`_row_stencils` scattered into LAPACK dgbtrf storage (n_rows, 3 Nf):
-    entry flat_src of W (the structural non-zeros) to entry flat_dst of the storage."""
-    W = _row_stencils(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu).ravel()
-    ab = np.zeros(n_rows * 3 * phi_s.shape[0])
-    for q in range(flat_src.shape[0]):
-        ab[flat_dst[q]] = W[flat_src[q]]
-    return ab.reshape(n_rows, 3 * phi_s.shape[0])
-
-
-@njit(cache=True)
 def _frame(phi, x0, d1w):
     """phi_s = D1 phi, t, n and x of the shape phi (Nf,) with x(0) = x0, in one pass.
 
@@ -162,6 +150,41 @@ def _frame(phi, x0, d1w):
             acc[c] += half_ds * (t[i, c] + t[i - 1, c])
             x[i, c] = acc[c] + x0[c]
     return phi_s, t, n, x
+
+
+@njit(cache=True)
+def _banded_system(phi, x0, n_plus, n_minus, mu_a, zeta, gamma, scale, d1w, d2w, xp, xn, sp4,
+                   mu, flat_src, flat_dst, n_rows):
+    """The banded part of the system at one state and its border columns, in one pass
+    (docs/model.md sections 7.1, 7.2).
+
+    The frame of :func:`_frame`, phi_ss = D2 phi, c_active = mu_a zeta (n_plus + n_minus),
+    the row stencils of :func:`_row_stencils` scattered into LAPACK dgbtrf storage
+    (entry flat_src of W, the structural non-zeros, to entry flat_dst of the
+    column-major (n_rows, 3 Nf) storage), and the border columns B (3 Nf, 3) of
+    (v_t0, v_n0, phidot_0): S at the base rows, -1 at phidot_0's banded copy and
+    -(c_active + gamma mu) in the interior moment rows (both column-major, as LAPACK
+    takes them). Returns (phi_s, t, n, x, ab, B, mu_a nbar).
+    """
+    nf = phi.shape[0]
+    phi_s, t, n, x = _frame(phi, x0, d1w)
+    phi_ss = apply_stencil(d2w, phi.reshape(1, nf))[0]
+    c_active = np.empty(nf)
+    active = np.empty(nf)
+    for i in range(nf):
+        c_active[i] = mu_a * zeta * (n_plus[i] + n_minus[i])
+        active[i] = mu_a * (n_plus[i] - n_minus[i])
+    W = _row_stencils(d1w, d2w, phi_s, phi_ss, c_active, gamma, xp, xn, sp4, mu).ravel()
+    ab = np.zeros(n_rows * 3 * nf)
+    for q in range(flat_src.shape[0]):
+        ab[flat_dst[q]] = W[flat_src[q]]
+    B = np.zeros((3, 3 * nf))  # B^T, so that B is column-major
+    B[0, 0] = scale
+    B[1, 1] = scale
+    B[2, 2] = -1.0
+    for i in range(1, nf - 1):
+        B[2, 3 * i + 2] = -(c_active[i] + gamma * mu)
+    return phi_s, t, n, x, ab.reshape(3 * nf, n_rows).T, B.T, active
 
 
 @njit(cache=True)
@@ -201,6 +224,25 @@ def _border_matrix(g, t, n, phi_s, d1w):
 
 
 @njit(cache=True)
+def _border_rows(p, t, n, x, x0, phi_s, s_weight, node_weight, panel_split, R, d1w, D, Z):
+    """The border rows C (3, 3 Nf) and the inverse Schur complement (D - C Z)^-1 (3, 3) of
+    a free swimmer, docs/model.md sections 7.2, 7.3, from the head's sums P_k (3, Nf + Q, 3)
+    (sperm.hydro.coupling.HeadCoupling.border_sums): the weights g of
+    sperm.hydro.coupling._border_weights written in the banded unknowns by
+    :func:`_border_matrix`, then :func:`_inverse3` of D - C Z (Z = A^-1 B)."""
+    g = _border_weights(p, t[0], n[0], x, x0, s_weight, node_weight, panel_split, R)
+    C = _border_matrix(g, t, n, phi_s, d1w)
+    m = D.copy()
+    for k in range(3):
+        for c in range(3):
+            acc = 0.0
+            for j in range(C.shape[1]):
+                acc += C[k, j] * Z[j, c]
+            m[k, c] -= acc
+    return C, _inverse3(m)
+
+
+@njit(cache=True)
 def _right_hand_side(u_d, t, n, phi_s, phi_e, active, d1w, d2w, xp, xn, mu):
     """The right-hand side (3 Nf,) of docs/model.md section 7.1.
 
@@ -232,8 +274,9 @@ def _unknowns(z, Z, C, schur, t, n, phi_s, d1w):
     """The border unknowns and the forces of a banded solution z = A^-1 rhs (docs §7.1).
 
     border = -(D - C Z)^-1 C z, z <- z - Z border (C = 0, schur = 0: the clamp, border 0);
-    T, N, phidot from the interleaved z with phidot_0 = border[2], and
-    f_f = (D1 T - N phi_s) t + (D1 N + T phi_s) n. Returns (T, N, phidot, border, f_f).
+    T, N, phidot from the interleaved z with phidot_0 = border[2],
+    f_f = (D1 T - N phi_s) t + (D1 N + T phi_s) n and the base velocity
+    v(0) = v_t0 t(0) + v_n0 n(0). Returns (T, N, phidot, border, f_f, v(0)).
     """
     nf = phi_s.shape[0]
     cz = C @ z
@@ -253,16 +296,20 @@ def _unknowns(z, Z, C, schur, t, n, phi_s, d1w):
         f_n = d1[1, i] + tn[0, i] * phi_s[i]
         for c in range(3):
             f[i, c] = f_t * t[i, c] + f_n * n[i, c]
-    return tn[0], tn[1], phi_dot, border, f
+    v0 = np.empty(3)
+    for c in range(3):
+        v0[c] = border[0] * t[0, c] + border[1] * n[0, c]
+    return tn[0], tn[1], phi_dot, border, f, v0
 
 
 @njit(cache=True)
-def _motor_rates(n_expl, delta_dot, h, eta, fbar, zeta, D, sub, diag, sup):
+def _motor_rates(np_expl, nm_expl, delta_dot, h, eta, fbar, zeta, D, sub, diag, sup):
     """dn_pm/dt (2, Nf) of the linearly implicit motors (docs/model.md section 5.2):
 
-    (1 - h dR/dn - h D L) dn/dt = R(n_expl) + D L n_expl for n_plus (row 0, upper
-    signs) and n_minus (row 1), R = eta (1 - n) - (1 - eta) n e^{fbar (1 -/+ zeta Ddot)}
-    and dR/dn = -eta - (1 - eta) e^{...} (sperm.dynein.reaction_and_slope), L the
+    (1 - h dR/dn - h D L) dn/dt = R(n_expl) + D L n_expl for n_plus (np_expl, row 0,
+    upper signs) and n_minus (nm_expl, row 1),
+    R = eta (1 - n) - (1 - eta) n e^{fbar (1 -/+ zeta Ddot)} and
+    dR/dn = -eta - (1 - eta) e^{...} (sperm.dynein.reaction_and_slope), L the
     no-flux Laplacian by its bands (sub, diag, sup); the tridiagonal system is
     strictly diagonally dominant, so it is solved without pivoting (Thomas).
     """
@@ -272,7 +319,7 @@ def _motor_rates(n_expl, delta_dot, h, eta, fbar, zeta, D, sub, diag, sup):
     c = np.empty(nf)
     for row in range(2):
         sign = 1.0 - 2.0 * row
-        n = n_expl[row]
+        n = np_expl if row == 0 else nm_expl
         for i in range(nf):
             detach = (1.0 - eta) * np.exp(fbar * (1.0 - sign * zeta * delta_dot[i]))
             react = eta * (1.0 - n[i]) - detach * n[i]
@@ -330,6 +377,48 @@ def _step_powers(phi_dot, n_plus, n_minus, phi_new, n, f, mu_a, zeta, mu, w_ener
             dot += f[i, c] * rel[c]
         p_d += w[i] * dot
     return p_a, p_d
+
+
+@njit(cache=True)
+def _rate_tail(y_expl, phi_dot, v0, n_plus, n_minus, n, f, h, eta, fbar, zeta, D, sub, diag,
+               sup, mu_a, mu, w_energy, w):
+    """The rest of :meth:`Swimmer.rate` after the solve (docs/model.md sections 5.2, 8, 8b):
+    the motors' dn_pm/dt of :func:`_motor_rates` from the explicit fractions in y_expl
+    and dDelta/dt = phidot - phidot(0), the step's (P_a, P_d) of :func:`_step_powers` on
+    phi_new = phi_expl + h phidot, and dy/dt = (phidot, dn_plus/dt, dn_minus/dt, v(0))
+    packed as :meth:`Swimmer.pack` does. Returns (dy/dt, P_a, P_d)."""
+    nf = phi_dot.shape[0]
+    delta_dot = np.empty(nf)
+    phi_new = np.empty(nf)
+    for i in range(nf):
+        delta_dot[i] = phi_dot[i] - phi_dot[0]
+        phi_new[i] = y_expl[i] + h * phi_dot[i]
+    ndot = _motor_rates(y_expl[nf : 2 * nf], y_expl[2 * nf : 3 * nf], delta_dot, h, eta, fbar,
+                        zeta, D, sub, diag, sup)
+    p_a, p_d = _step_powers(phi_dot, n_plus, n_minus, phi_new, n, f, mu_a, zeta, mu, w_energy,
+                            w)
+    ydot = np.empty(3 * nf + 3)
+    for i in range(nf):
+        ydot[i] = phi_dot[i]
+        ydot[nf + i] = ndot[0, i]
+        ydot[2 * nf + i] = ndot[1, i]
+    for c in range(3):
+        ydot[3 * nf + c] = v0[c]
+    return ydot, p_a, p_d
+
+
+@njit(cache=True)
+def _max_abs(v):
+    """max_i |v_i| of a flat array, NaN if any v_i is NaN (np.max(np.abs(v)), compiled): the
+    error norm of an adaptive step (docs/model.md section 8.6)."""
+    m = 0.0
+    for i in range(v.shape[0]):
+        a = abs(v[i])
+        if a != a:
+            return a
+        if a > m:
+            m = a
+    return m
 
 
 @dataclass
@@ -493,7 +582,7 @@ class Swimmer:
         are all O(1) quantities, so one absolute tolerance serves them
         (docs/model.md section 8.6).
         """
-        return float(np.max(np.abs(est)))
+        return _max_abs(est)
 
     def head_contact(self, y: np.ndarray) -> np.ndarray:
         """Indices of the flagellum nodes inside the head (free swimmer), else empty.
@@ -549,22 +638,13 @@ class Swimmer:
         self._u = int(max(0, (cols - rows).max()))
         self._l = int(max(0, (rows - cols).max()))
         self._flat_src = np.ravel_multi_index((a_, b_, ii, kk), structure.shape)
-        # LAPACK dgbtrf storage: A[r, c] at ab[l + u + r - c, c] (l extra rows for the fill-in)
+        # LAPACK dgbtrf storage: A[r, c] at ab[l + u + r - c, c] (l extra rows for the
+        # fill-in), column-major (assembled by _banded_system in one compiled call)
+        self._n_rows = 2 * self._l + self._u + 1
         self._flat_dst = np.ravel_multi_index(
-            (self._l + self._u + rows - cols, cols), (2 * self._l + self._u + 1, 3 * nf)
+            (self._l + self._u + rows - cols, cols), (self._n_rows, 3 * nf), order="F"
         )
         self._n_band = 3 * nf
-
-    def _assemble(self, phi_s, phi_ss, c_active, gamma):
-        """The banded part of the system in LAPACK dgbtrf storage, (2 l + u + 1, 3 Nf).
-
-        The row-stencil blocks W[a, b] (:func:`_row_stencils`) scattered by the index
-        map of :meth:`_init_banded` (one compiled call: the numpy form cost 60 us).
-        """
-        p = self.params
-        return _banded_system(self._d1.weights, self._d2.weights, phi_s, phi_ss, c_active,
-                              gamma, p.xi_par, p.xi_perp, p.Sp**4, p.mu, self._flat_src,
-                              self._flat_dst, 2 * self._l + self._u + 1)
 
     # -- state -------------------------------------------------------------------
     def pack(self, phi, n_plus, n_minus, x0) -> np.ndarray:
@@ -595,30 +675,27 @@ class Swimmer:
         costs two triangular sweeps per right-hand side.
         """
         p = self.params
-        nf = self.nf
         phi = np.array(phi, dtype=np.float64)
         x0 = np.array(x0, dtype=np.float64)
-        phi_s, t, n, x = _frame(phi, x0, self._d1.weights)
-        c_active = self.mu_a * p.zeta * (n_plus + n_minus)
-        ab = self._assemble(phi_s, self._d2(phi), c_active, gamma)
+        phi_s, t, n, x, ab, B, active = _banded_system(
+            phi, x0, np.asarray(n_plus, dtype=np.float64), np.asarray(n_minus, dtype=np.float64),
+            self.mu_a, p.zeta, float(gamma), self.scale, self._d1.weights, self._d2.weights,
+            p.xi_par, p.xi_perp, p.Sp**4, p.mu, self._flat_src, self._flat_dst, self._n_rows)
         lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
-        B = np.zeros((self._n_band, 3))  # border columns of v_t0, v_n0, phidot_0
-        B[0, 0] = self.scale
-        B[1, 1] = self.scale
-        B[2, 2] = -1.0
-        B[3 + 2 : 3 * (nf - 1) : 3, 2] = -(c_active[1:-1] + gamma * p.mu)
-        Z, _ = lapack.dgbtrs(lu, self._l, self._u, B, piv)
+        Z, _ = lapack.dgbtrs(lu, self._l, self._u, B, piv, overwrite_b=1)
         if self.free:
-            C, D = self._border_rows(phi, phi_s, t, n, x, x0)
-            schur = _inverse3(D - C @ Z)
+            c = self.coupling
+            R = rotation(phi[0])
+            C, schur = _border_rows(c.border_sums(R, x, x0), t, n, x, x0, phi_s, self.w,
+                                    self.junction_rule.node_weight,
+                                    self.junction_rule.panel_split, R, self._d1.weights,
+                                    c.resistance, Z)
         else:  # clamped: v_t0 = v_n0 = phidot_0 = 0 (a zero border)
             C, schur = np.zeros((3, self._n_band)), np.zeros((3, 3))
-        return System(
-            phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=self.mu_a * (n_plus - n_minus),
-            lu=lu, piv=piv, Z=Z, C=C, schur=schur,
-        )
+        return System(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=active, lu=lu,
+                      piv=piv, Z=Z, C=C, schur=schur)
 
     def solve_system(self, sys_: System, u_d: np.ndarray, phi_expl: np.ndarray) -> Solution:
         """Solve a factorised system for the disturbance u_d (Nf, 3) and the shape phi_expl.
@@ -633,9 +710,8 @@ class Swimmer:
                                np.asarray(phi_expl, dtype=np.float64), sys_.active,
                                self._d1.weights, self._d2.weights, p.xi_par, p.xi_perp, p.mu)
         z, _ = lapack.dgbtrs(sys_.lu, self._l, self._u, rhs, sys_.piv)
-        tension, normal_force, phi_dot, border, f_flagellum = _unknowns(
+        tension, normal_force, phi_dot, border, f_flagellum, base_velocity = _unknowns(
             z, sys_.Z, sys_.C, sys_.schur, t, n, phi_s, self._d1.weights)
-        v_t0, v_n0 = float(border[0]), float(border[1])
         return Solution(
             phi=sys_.phi,
             x0=sys_.x0,
@@ -646,9 +722,9 @@ class Swimmer:
             tension=tension,
             normal_force=normal_force,
             phi_dot=phi_dot,
-            v_t0=v_t0,
-            v_n0=v_n0,
-            base_velocity=v_t0 * t[0] + v_n0 * n[0],
+            v_t0=float(border[0]),
+            v_n0=float(border[1]),
+            base_velocity=base_velocity,
             f_flagellum=f_flagellum,
         )
 
@@ -665,16 +741,6 @@ class Swimmer:
         """:meth:`system` then :meth:`solve_system` (phi_expl defaults to phi)."""
         sys_ = self.system(phi, n_plus, n_minus, x0, gamma)
         return self.solve_system(sys_, u_d, sys_.phi if phi_expl is None else phi_expl)
-
-    def _border_rows(self, phi, phi_s, t, n, x, x0):
-        """Rows C, D of the global force (along t(0), n(0)) and torque balances, docs §7.3.
-
-        sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0, the head's
-        weights g and resistance S R from sperm.hydro.coupling.HeadCoupling; C writes
-        f_f,j = (D1 T - N phi_s) t + (D1 N + T phi_s) n in the banded unknowns.
-        """
-        g = self.coupling.border_weights(rotation(phi[0]), t, n, x, x0, self.w)
-        return _border_matrix(g, t, n, phi_s, self._d1.weights), self.coupling.resistance
 
     # -- head tractions and the disturbance velocity ------------------------------
     def head_traction(self, sol: Solution, precision: str = "double") -> np.ndarray:
@@ -716,12 +782,15 @@ class Swimmer:
         and its powers in ``last_powers``.
         """
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
-        phi_e, np_e, nm_e, _ = self.unpack(y_expl)
-        sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h), lag, phi_e)
-        ndot = self.motor_rates(np.stack((np_e, nm_e)), dynein.sliding_rate(sol.phi_dot), h)
+        sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h), lag,
+                                y_expl[: self.nf])
+        p = self.params
+        sub, diag, sup = self._diffusion
+        ydot, p_a, p_d = _rate_tail(y_expl, sol.phi_dot, sol.base_velocity, n_plus, n_minus,
+                                    sol.n, sol.f_flagellum, float(h), p.eta, p.fbar, p.zeta, p.D,
+                                    sub, diag, sup, self.mu_a, p.mu, self.energy_weight, self.w)
         self.last_solution = sol
-        self.last_powers = self.step_powers(sol, n_plus, n_minus, phi_e + h * sol.phi_dot)
-        ydot = self.pack(sol.phi_dot, ndot[0], ndot[1], sol.base_velocity)
+        self.last_powers = (p_a, p_d)
         return ydot, lambda: self.disturbance(sol, self.head_traction(sol, "single"))
 
     def step_powers(self, sol: Solution, n_plus, n_minus, phi_new) -> tuple[float, float]:
@@ -755,9 +824,9 @@ class Swimmer:
         """
         p = self.params
         sub, diag, sup = self._diffusion
-        return _motor_rates(np.asarray(n_expl, dtype=np.float64),
-                            np.asarray(delta_dot, dtype=np.float64), float(h), p.eta, p.fbar,
-                            p.zeta, p.D, sub, diag, sup)
+        n_expl = np.asarray(n_expl, dtype=np.float64)
+        return _motor_rates(n_expl[0], n_expl[1], np.asarray(delta_dot, dtype=np.float64),
+                            float(h), p.eta, p.fbar, p.zeta, p.D, sub, diag, sup)
 
     # -- diagnostics -----------------------------------------------------------------
     def record(self, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:

@@ -530,3 +530,62 @@ def test_head_traction_in_float32_is_the_double_product(free_run):
     np.testing.assert_allclose(_matvec(c.A_inv, incident), f64, rtol=0,
                                atol=1e-12 * np.abs(f64).max())
     assert 0.0 < np.abs(f32 - f64).max() < 1e-6 * np.abs(f64).max()
+
+
+def test_rate_is_its_primitives_packed(rng):
+    """Swimmer.rate's compiled tail (swimmer._rate_tail) equals motor_rates, step_powers
+    and pack of the same solve (docs/model.md §5.2, §8, §8b), bit for bit."""
+    from sperm import dynein
+
+    p = FREE.replace(D=0.02)
+    sw = Swimmer(p)
+    nf = sw.nf
+    phi = project_tip(0.3 * np.sin(2.0 * sw.s))
+    n_plus, n_minus = p.n0 * (1 + 0.2 * rng.random((2, nf)))
+    y_star = sw.pack(phi, n_plus, n_minus, rng.normal(size=3))
+    y_expl = y_star + 1e-3 * rng.normal(size=y_star.shape)
+    lag = 0.01 * rng.normal(size=(nf, 3))
+    h = 2e-3
+    ydot, _ = sw.rate(y_star, y_expl, h, lag)
+    sol = sw.last_solution
+    phi_e, np_e, nm_e, _ = sw.unpack(y_expl)
+    ndot = sw.motor_rates(np.stack((np_e, nm_e)), dynein.sliding_rate(sol.phi_dot), h)
+    np.testing.assert_array_equal(ydot, sw.pack(sol.phi_dot, ndot[0], ndot[1],
+                                                sol.base_velocity))
+    assert sw.last_powers == sw.step_powers(sol, n_plus, n_minus, phi_e + h * sol.phi_dot)
+
+
+def test_compiled_combinations_are_the_numpy_expressions(rng):
+    """steppers._combine and _milne (Eqs. (8.1), (8.2), (8.4)) and the error norm
+    (swimmer._max_abs) equal their numpy expressions bit for bit, NaN included."""
+    from sperm.steppers import _combine, _milne
+    from sperm.swimmer import _max_abs
+
+    for shape in ((7,), (5, 3)):
+        values = tuple(rng.normal(size=shape) for _ in range(3))
+        weights = tuple(rng.normal(size=3))
+        expected = weights[0] * values[0] + weights[1] * values[1] + weights[2] * values[2]
+        np.testing.assert_array_equal(_combine(weights, values), expected)
+    y_new, ys, c = rng.normal(size=7), tuple(rng.normal(size=(3, 7))), 0.4
+    pred = _combine((1.5, -0.7, 0.2), ys)
+    np.testing.assert_array_equal(_milne(y_new, (1.5, -0.7, 0.2), ys, c), c * (y_new - pred))
+    v = rng.normal(size=9)
+    assert _max_abs(v) == np.max(np.abs(v))
+    v[4] = np.nan
+    assert np.isnan(_max_abs(v))
+    v[4] = -np.inf
+    assert _max_abs(v) == np.inf
+
+
+def test_state_summary_is_the_checks_numpy_form(rng):
+    """simulation._state_summary: finiteness of y and lag, and the motor fractions' extremes."""
+    from sperm.simulation import _state_summary
+
+    y, lag = rng.normal(size=12), rng.normal(size=(3, 3))
+    assert _state_summary(y, lag, 3, 9) == (True, y[3:9].min(), y[3:9].max())
+    for bad in (np.nan, np.inf):
+        y2, lag2 = y.copy(), lag.copy()
+        y2[10] = bad
+        lag2[1, 2] = bad
+        assert not _state_summary(y2, lag, 3, 9)[0]
+        assert not _state_summary(y, lag2, 3, 9)[0]

@@ -131,6 +131,17 @@ def _rule_points(xb, sigma):
 
 
 @njit(cache=True)
+def _body_points(x, x0, R, junction):
+    """Points x (Nf, 3) in the head's body frame, R^T (x - x0) + x_junction (docs §7.3)."""
+    out = np.empty(x.shape)
+    for j in range(x.shape[0]):
+        for c in range(3):
+            out[j, c] = ((x[j, 0] - x0[0]) * R[0, c] + (x[j, 1] - x0[1]) * R[1, c]
+                         + (x[j, 2] - x0[2]) * R[2, c]) + junction[c]
+    return out
+
+
+@njit(cache=True)
 def _border_weights(p, t0, n0, x, x0, s_weight, node_weight, panel_split, R):
     """w_j g_k(x_j) (3, Nf, 3) of :meth:`HeadCoupling.border_weights` from the sums
     P_k (3, Nf + Q, 3) at the points of :meth:`JunctionRule.sources` (body frame).
@@ -216,17 +227,30 @@ class HeadCoupling:
     def body_points(self, sol) -> np.ndarray:
         """Flagellum points of a solution in the head's body frame, R^T (x - x0) + x_junction,
         (Nf, 3)."""
-        return (sol.x - sol.x0) @ sol.rotation + self.junction
+        return _body_points(sol.x, sol.x0, sol.rotation, self.junction)
+
+    def border_sums(self, R, x, x0) -> np.ndarray:
+        """The sums P_k (3, Nf + Q, 3) of the border rows at the points of
+        :meth:`JunctionRule.sources`, body frame (docs §7.3; zeros for A_hf = 0).
+
+        P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
+        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1: the three
+        sums at the same pairs in one pass (flowviz.base.kernels.stokeslet_sum3), at
+        the sources packed once (:attr:`q_sources`). R, x, x0 as in :meth:`border_weights`.
+        """
+        if not self.nonlocal_:
+            return np.zeros((3, x.shape[0] + self.rule.panel_sigma.shape[0], 3))
+        points = self.rule.points(_body_points(x, x0, R, self.junction))
+        return stokeslet_sum3_packed(points, self.q_sources, parallel=False)
 
     def border_weights(self, R, t, n, x, x0, s_weight) -> np.ndarray:
         """The weights g of the global force (along t(0), n(0)) and torque balances, docs §7.3.
 
         sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0 with
         g_0 = t(0) - P_0, g_1 = n(0) - P_1, g_2 = e_z x (x - x0) - P_2, where
-        P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
-        operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1: the three
-        sums at the same pairs in one pass (flowviz.base.kernels.stokeslet_sum3), at
-        the sources packed once (:attr:`q_sources`).
+        P_k are the sums of :meth:`border_sums` (the adjoint of A_hf applied to q_k;
+        sperm.swimmer builds its border rows from the same two steps in one compiled
+        call after the sums).
 
         Parameters
         ----------
@@ -244,13 +268,8 @@ class HeadCoupling:
         (3, Nf, 3) float array
             w_j g_k(x_j), lab frame; S R is :attr:`resistance`.
         """
-        if self.nonlocal_:  # the three P_k in one pass over the pairs
-            points = self.rule.points((x - x0) @ R + self.junction)
-            p = stokeslet_sum3_packed(points, self.q_sources, parallel=False)
-        else:
-            p = np.zeros((3, x.shape[0] + self.rule.panel_sigma.shape[0], 3))
-        return _border_weights(p, t[0], n[0], x, x0, s_weight, self.rule.node_weight,
-                               self.rule.panel_split, R)
+        return _border_weights(self.border_sums(R, x, x0), t[0], n[0], x, x0, s_weight,
+                               self.rule.node_weight, self.rule.panel_split, R)
 
     def traction(self, sol, precision: str = "double") -> np.ndarray:
         """Head tractions on the fluid in the BODY frame, (Nh, 3).
