@@ -25,6 +25,7 @@ from flowviz import quadrature as _quadrature
 from flowviz.base import checks
 from flowviz.base.kernels import (
     PAD,
+    PackedPoints,
     block_into,
     check_points,
     finish_block,
@@ -34,6 +35,7 @@ from flowviz.base.kernels import (
     stokeslet_gradient_sum_segments,
     stokeslet_matrix,
     stokeslet_sum,
+    stokeslet_sum_packed,
     stokeslet_sum_segments,
 )
 from flowviz.quadrature import (
@@ -307,6 +309,7 @@ class SingleLayer:
             self.vertices, self.triangles, MID_RULE, self.semi_axes
         )
         self._corners = self.vertices[self.triangles]
+        self._packed_points = PackedPoints(self.points)  # the regular rule's, packed once
         nh = self.n_triangles
         self._q = self.weights.shape[0] // nh
         self._q_mid = self._mid_weights.shape[0] // nh
@@ -436,21 +439,28 @@ class SingleLayer:
         )
         pair_target, pair_element, ratio = self._near_pairs(x)
         on_surface = self._on_surface(x, pair_target, pair_element, ratio)
-        out = np.zeros((x.shape[0], 3, 3) if gradient else (x.shape[0], 3))
-        regular = ~on_surface
-        if regular.any():
-            sources = (f[:, None, :] * self.weights.reshape(-1, self._q, 1)).reshape(-1, 3)
-            out[regular] = kernel(x[regular], self.points, sources, parallel=bool(parallel))
+        sources = _element_sources(f, self.weights, self._q)
+
+        def regular_rule(xr):
+            if gradient or precision != "double":
+                return kernel(xr, self.points, sources, parallel=bool(parallel))
+            return stokeslet_sum_packed(xr, self._packed_points, sources, parallel=bool(parallel))
+
+        if not on_surface.any():
+            out = regular_rule(x)
+        else:
+            out = np.zeros((x.shape[0], 3, 3) if gradient else (x.shape[0], 3))
+            regular = ~on_surface
+            if regular.any():
+                out[regular] = regular_rule(x[regular])
         if pair_target.size == 0:
             return out
-        by_element = (ratio >= _quadrature.POLAR_FACTOR) & ~on_surface[pair_target]
-        n_elements = np.count_nonzero(np.bincount(pair_element[by_element]))
-        if n_elements < np.count_nonzero(np.bincount(pair_target[by_element])):
+        polar = ratio < _quadrature.POLAR_FACTOR
+        by_element = _mid_by_element(pair_target, pair_element, polar, on_surface,
+                                     x.shape[0], self.n_triangles)
+        if by_element.any():
             self._add_mid_corrections(x, f, pair_target[by_element], pair_element[by_element],
                                       segments_kernel, out)
-        else:
-            by_element[:] = False
-        polar = ratio < _quadrature.POLAR_FACTOR
         self._add_corrections(x, f, pair_target, pair_element, polar, on_surface, by_element,
                               gradient, precision, bool(parallel), out)
         return out
@@ -488,7 +498,7 @@ class SingleLayer:
         own correction sources (_target_sources, generated and summed target by target
         in one loop, _CORRECTIONS, so that no rule is stored); pairs ``skip`` are
         corrected by _add_mid_corrections."""
-        starts = np.flatnonzero(np.r_[True, pair_target[1:] != pair_target[:-1], True])
+        starts = _group_starts(pair_target)
         targets = pair_target[starts[:-1]]
         xs = x[targets]
         centre, scale = kernel_frame(xs, self.vertices, precision)
@@ -504,6 +514,58 @@ class SingleLayer:
             self._axes)
         corr = grad if gradient else velocity
         out[targets] += corr if scale == 1.0 else scale ** (2 if gradient else 1) * corr
+
+
+@njit(cache=True)
+def _mid_by_element(pair_target, pair_element, polar, on_surface, n_targets, n_elements):
+    """The MID_RULE pairs (not polar, target not on the surface) that SingleLayer.evaluate
+    corrects element by element: all of them if fewer elements than targets have such
+    pairs (many targets, as on flowviz grids), else none."""
+    mid = np.zeros(pair_target.shape[0], np.bool_)
+    seen_target = np.zeros(n_targets, np.bool_)
+    seen_element = np.zeros(n_elements, np.bool_)
+    targets = elements = 0
+    for p in range(pair_target.shape[0]):
+        i, e = pair_target[p], pair_element[p]
+        if polar[p] or on_surface[i]:
+            continue
+        mid[p] = True
+        if not seen_target[i]:
+            seen_target[i] = True
+            targets += 1
+        if not seen_element[e]:
+            seen_element[e] = True
+            elements += 1
+    if elements >= targets:
+        mid[:] = False
+    return mid
+
+
+@njit(cache=True)
+def _group_starts(ids):
+    """Starts of the runs of equal values in the sorted ``ids`` (P,), and P: the
+    (G + 1,) boundaries of its G groups (those of pairs sorted by target)."""
+    n = ids.shape[0]
+    starts = np.empty(n + 1, np.int64)
+    g = 0
+    for p in range(n):
+        if p == 0 or ids[p] != ids[p - 1]:
+            starts[g] = p
+            g += 1
+    starts[g] = n
+    return starts[: g + 1]
+
+
+@njit(cache=True)
+def _element_sources(f, weights, q):
+    """(Nh q, 3) point forces w_k f_e of the regular rule: element e's tractions f (Nh, 3)
+    times the weights of its q points (weights[q e : q (e + 1)])."""
+    sources = np.empty((weights.shape[0], 3))
+    for e in range(f.shape[0]):
+        for k in range(q * e, q * (e + 1)):
+            for a in range(3):
+                sources[k, a] = weights[k] * f[e, a]
+    return sources
 
 
 @njit(cache=True)
@@ -534,7 +596,7 @@ def _pair_blocks(targets, pair_target, pts, wts, offsets) -> np.ndarray:
     blocks = np.empty((n_pairs, 3, 3))
     if n_pairs == 0:
         return blocks
-    first = np.flatnonzero(np.r_[True, pair_target[1:] != pair_target[:-1], True])
+    first = _group_starts(pair_target)
     for lo, hi in itertools.pairwise(first):
         sl = slice(offsets[lo], offsets[hi])
         i = pair_target[lo]

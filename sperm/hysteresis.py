@@ -47,6 +47,7 @@ from sperm.sweeps import (
 
 __all__ = [
     "BRANCHES",
+    "DRIFT_WARN",
     "LOOP_METRICS",
     "LOOP_NAME",
     "PERIOD_GUESS",
@@ -58,9 +59,13 @@ __all__ = [
 #: name of the loop's table in its directory
 LOOP_NAME = "loop.nc"
 BRANCHES = ("up", "down")
-#: metrics of sperm.analyze kept in loop.nc (NaN where a point has none)
+#: metrics of sperm.analyze kept in loop.nc (NaN where a point has none), and the
+#: point's drift (sperm.analysis.amplitude_drift)
 LOOP_METRICS = ("amplitude", "concavity", "mode", "frequency", "speed", "head_rotation",
-                "wave_number", "pca_variance", "period", "n_beats")
+                "wave_number", "pca_variance", "period", "n_beats", "drift")
+#: |drift| (sperm.analysis.amplitude_drift) above this marks a point as not settled
+#: (the CLI says so)
+DRIFT_WARN = 0.005
 #: beat period assumed before one is measured (tau0): a point first runs the transient
 #: and beats + 1 periods of this length
 PERIOD_GUESS = 4.0
@@ -80,14 +85,19 @@ def _grid(t: float, interval: float) -> float:
 
 
 def _analyse(path: Path, target: float, interval: float, transient: float,
-             track: str | None) -> tuple[dict, float]:
-    """sperm.analyze of the records of ``path`` up to ``target``, and their last time."""
-    from sperm.analysis import analyze
+             track: str | None, drift: bool = False) -> tuple[dict, float]:
+    """sperm.analyze of the records of ``path`` up to ``target``, and their last time;
+    with ``drift``, the metrics hold amplitude_drift over the beats analysed too."""
+    from sperm.analysis import amplitude_drift, analyze
 
     kw = {} if track is None else {"track": track}
     with open_run(path) as ds:
         part = ds.sel(time=slice(None, target + 0.5 * interval)).load()
-    return analyze(part, transient=transient, **kw), float(part.time.values[-1])
+    metrics = analyze(part, transient=transient, **kw)
+    if drift:
+        metrics["drift"] = (amplitude_drift(part, metrics["t_start"], metrics["t_end"], **kw)
+                            if metrics["oscillating"] else math.nan)
+    return metrics, float(part.time.values[-1])
 
 
 def _check_start(path: Path, state) -> None:
@@ -169,6 +179,7 @@ def loop_point(fields: Mapping[str, Any], path: str, after: Mapping[str, Any] | 
             found = int(metrics["n_beats"]) if metrics["oscillating"] else 0
             if found >= beats:
                 status, error = "ok", ""
+                metrics, t_last = _analyse(path, target, interval, transient, track, True)
                 break
             if target >= t_cap - 1e-6 * interval:
                 status = "incomplete"
@@ -217,6 +228,9 @@ def _loop_dataset(sp: list[float], mu: list[float], results: dict, attrs: dict):
     ds.t_reached.attrs.update(long_name="time of the point's last record", units="tau0")
     ds.t_start.attrs.update(long_name="time at which the point started", units="tau0")
     ds.file.attrs["long_name"] = "the point's run file in the loop's directory"
+    ds.drift.attrs.update(long_name="relative change of the amplitude between the two "
+                          "halves of the beats analysed (sperm.analysis.amplitude_drift); "
+                          f"beyond {DRIFT_WARN:g} the point has not settled", units="1")
     return ds.squeeze("Sp") if len(sp) == 1 else ds
 
 

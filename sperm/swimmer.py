@@ -23,6 +23,8 @@ by a banded LU with a 3 x 3 Schur complement (bordering).
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,7 +79,7 @@ def bending_energy(phi: np.ndarray) -> float:
 
 def rotation(angle: float) -> np.ndarray:
     """The rotation R(angle) about e_z (3 x 3): body frame -> lab frame."""
-    c, s = np.cos(angle), np.sin(angle)
+    c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -451,7 +453,7 @@ class Solution:
         """Angular velocity of the base (and of the head), dphi/dt(0)."""
         return float(self.phi_dot[0])
 
-    @property
+    @functools.cached_property
     def rotation(self) -> np.ndarray:
         """R(phi(0)), the head's orientation (body frame -> lab frame)."""
         return rotation(self.phi[0])

@@ -15,7 +15,13 @@ import sperm
 from flowviz.base.contract import TIME_SERIES
 from sperm import io
 from sperm.cli import main
-from sperm.hysteresis import LOOP_METRICS, LOOP_NAME, hysteresis, point_file_name
+from sperm.hysteresis import (
+    DRIFT_WARN,
+    LOOP_METRICS,
+    LOOP_NAME,
+    hysteresis,
+    point_file_name,
+)
 from sperm.simulation import Simulation
 from sperm.sweeps import run_to
 
@@ -163,6 +169,25 @@ def test_a_beating_start_gives_analysed_points(beating_free_run, tmp_path):
     assert np.all(ds.n_beats.values >= 2)
     assert np.all(np.isfinite(ds.amplitude.values))
     assert np.all(ds.frequency.values > 0)
+
+
+def test_the_drift_sees_a_beat_that_has_not_settled(beating_free_run):
+    """The beat from rest (Sp = 4, mu_a = 5820, Nf = 41) overshoots and settles: over its
+    beats after t = 2 the amplitude still falls (measured -0.45 %), over those after
+    t = 8 it has settled (-0.03 %, beat-to-beat scatter): amplitude_drift tells the
+    beats that hold a transient from those that do not (docs/model.md §15.8)."""
+    from sperm.analysis import amplitude_drift, analyze
+
+    ds = xr.load_dataset(beating_free_run)
+    early = analyze(ds, transient=2.0)
+    late = analyze(ds, transient=8.0)
+    assert early["n_beats"] >= 4 and late["n_beats"] >= 4
+    drift_early = amplitude_drift(ds, early["t_start"], early["t_end"])
+    drift_late = amplitude_drift(ds, late["t_start"], late["t_end"])
+    assert drift_early < 0.0
+    assert abs(drift_late) < 0.1 * DRIFT_WARN
+    assert abs(drift_early) > 5 * abs(drift_late)
+    assert np.isnan(amplitude_drift(ds, 0.0, 1.0))  # no whole beat: no drift
 
 
 @pytest.mark.xfail(strict=False, reason="measured on the stored loop (gallery/data/loop_Sp4.nc, "

@@ -17,12 +17,14 @@ import numpy as np
 import pytest
 
 from flowviz.base.kernels import (
+    PackedPoints,
     check_points,
     stokeslet_gradient_sum,
     stokeslet_gradient_sum_segments,
     stokeslet_matrix,
     stokeslet_sum,
     stokeslet_sum3,
+    stokeslet_sum_packed,
     stokeslet_sum_segments,
     stokeslet_tensor,
 )
@@ -238,6 +240,36 @@ def test_three_field_sum_matches_numpy_and_the_single_sums(rng, parallel):
         stokeslet_sum3(x, y, fields[:2])
     with pytest.raises(ValueError, match="forces"):
         stokeslet_sum3(x, y, fields[:, :-1])
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_packed_points_sum_matches_numpy_and_stokeslet_sum(rng, parallel):
+    """stokeslet_sum_packed at PackedPoints is the numpy reference (1e-12) and
+    stokeslet_sum to rounding, for two force fields at the same packed points (the
+    packing keeps no forces), coordinates beyond 2^50 and a coincident pair; bad
+    forces are named errors."""
+    x, y, f = random_problem(rng)
+    packed = PackedPoints(y)
+    for forces in (f, rng.standard_normal(f.shape)):
+        u = stokeslet_sum_packed(x, packed, forces, parallel=parallel)
+        assert relative_error(u, reference_sum(x, y, forces)) < TOLERANCE["double"]
+        assert relative_error(u, stokeslet_sum(x, y, forces, parallel=parallel)) < 1e-15
+    big = 2.0**60
+    assert relative_error(big * stokeslet_sum_packed(big * x, PackedPoints(big * y), f),
+                          reference_sum(x, y, f)) < TOLERANCE["double"]
+    assert np.array_equal(stokeslet_sum_packed(x[:0], packed, f), np.zeros((0, 3)))
+    assert np.array_equal(stokeslet_sum_packed(x, PackedPoints(y[:0]), f[:0]),
+                          np.zeros((x.shape[0], 3)))
+    bad = f.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="forces contains NaN"):
+        stokeslet_sum_packed(x, packed, bad)
+    with pytest.raises(ValueError, match="forces must"):
+        stokeslet_sum_packed(x, packed, f[:-1])
+    with pytest.raises(ValueError, match="targets"):
+        stokeslet_sum_packed(x[:, :2], packed, f)
+    with pytest.raises(ValueError, match="points"):
+        PackedPoints(np.where(y > 0.5, np.inf, y))
 
 
 def test_empty_inputs_give_zeros(rng):

@@ -22,7 +22,8 @@ estimate (some AVX2 CPUs), the double-precision sums use the exact kernel instea
 numba threads; the serial kernels (``parallel=False``) are for the small sums inside
 the time step. stokeslet_sum3 sums three force fields at the same sources in one pass
 (r, 1/|r| and 1/|r|^3 shared: the three cost about 1.6 of one); stokeslet_sum3_packed
-is the same at sources checked and packed once (Sources3). The segmented sums
+is the same at sources checked and packed once (Sources3), stokeslet_sum_packed the
+plain sum at points packed once with changing forces (PackedPoints). The segmented sums
 (stokeslet_sum_segments, stokeslet_gradient_sum_segments) run the same per-target
 sums, each target over its own segment of the sources (packed segment by segment), so
 that many small near-field sums are one kernel call; block_sum and block_gradient are
@@ -31,6 +32,8 @@ the same per-target sums for loops that build every target's own sources in cach
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import config, float32, float64, njit, prange, types
@@ -41,6 +44,7 @@ from flowviz.base import checks
 __all__ = [
     "DOUBLE_KERNELS",
     "PAD",
+    "PackedPoints",
     "Sources3",
     "block_gradient",
     "block_into",
@@ -57,6 +61,7 @@ __all__ = [
     "stokeslet_sum",
     "stokeslet_sum3",
     "stokeslet_sum3_packed",
+    "stokeslet_sum_packed",
     "stokeslet_sum_segments",
     "stokeslet_tensor",
 ]
@@ -99,10 +104,24 @@ def _points_and_extent(name, a, ncols=3):
     if arr.dtype.kind not in "iuf":
         raise ValueError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
-    extent = max(arr.max(initial=0.0), -arr.min(initial=0.0))  # max |a| without a temporary
-    if not np.isfinite(extent):
+    extent = _abs_max(arr)
+    if not math.isfinite(extent):
         raise ValueError(f"{name} contains NaN or infinite values")
     return arr, extent
+
+
+@njit(cache=True)
+def _abs_max(a):
+    """max |a_ij| of a 2-D float64 array (0 if empty), inf if an entry is NaN or infinite;
+    one compiled pass (the validation of every sum's arguments, a few per time step)."""
+    m = 0.0
+    finite = True
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            v = abs(a[i, j])
+            finite &= v < np.inf  # False for inf and NaN
+            m = max(m, v)
+    return m if finite else np.inf
 
 
 def stokeslet_tensor(r: np.ndarray) -> np.ndarray:
@@ -598,11 +617,11 @@ def kernel_frame(targets: np.ndarray, points_bound: np.ndarray, precision: str):
     the targets (M, 3) and sources inside the bounding box of ``points_bound`` (K, 3),
     for block_sum and block_gradient. Sums in those coordinates are multiplied by
     scale (velocity) or scale^2 (gradient) to give the sums in the original ones."""
-    x = check_points("targets", targets)
-    y = check_points("points_bound", points_bound)
+    x, x_extent = _points_and_extent("targets", targets)
+    y, y_extent = _points_and_extent("points_bound", points_bound)
     if x.size == 0:
         return np.zeros(3), 1.0
-    return _frame(x, float(np.abs(x).max()), y, float(np.abs(y).max()), precision)
+    return _frame(x, x_extent, y, y_extent, precision)
 
 
 @njit(cache=True)
@@ -924,16 +943,21 @@ def _prepare(targets, points, forces, precision, parallel):
     return t64.astype(dtype, copy=False), s64.astype(dtype, copy=False), t64, s64, scale
 
 
+@njit(cache=True)
 def _pack_sources(y, f, pad):
     """(3 + k, N') rows (y_x, y_y, y_z, f columns) of the N points y (N, 3) and their
     forces f (N, k), padded to N' (a multiple of ``pad``) by sources of zero force at
     y_0 (they add exactly zero), so that the vectorised loop has no scalar remainder."""
-    n = y.shape[0]
-    packed = np.zeros((3 + f.shape[1], -(-n // pad) * pad))
-    packed[:3, :n] = y.T
-    packed[3:, :n] = f.T
-    if n:
-        packed[:3, n:] = y[0, :, None]
+    n, k = y.shape[0], f.shape[1]
+    width = -(-n // pad) * pad
+    packed = np.zeros((3 + k, width))
+    for j in range(width):
+        row = j if j < n else 0
+        for a in range(3):
+            packed[a, j] = y[row, a]
+        if j < n:
+            for c in range(k):
+                packed[3 + c, j] = f[j, c]
     return packed
 
 
@@ -1085,6 +1109,67 @@ class Sources3:
         #: (12, N') points and forces, padded as in _prepare
         self.packed = _pack_sources(y, f, PAD["double"])
         self.points = y
+
+
+class PackedPoints:
+    """Source points checked and packed once, for double-precision Stokeslet sums with
+    changing forces at fixed points (the head's quadrature points in the swimmer's
+    time step, flowviz.single_layer.SingleLayer.evaluate): :func:`stokeslet_sum_packed`.
+
+    Parameters
+    ----------
+    points : (N, 3) float array
+
+    Raises
+    ------
+    ValueError
+        As for :func:`stokeslet_sum`.
+    """
+
+    def __init__(self, points: np.ndarray) -> None:
+        y, self.extent = _points_and_extent("points", points)
+        #: (6, N') points and zero forces, padded as in _prepare
+        self.packed = _pack_sources(y, np.zeros((y.shape[0], 3)), PAD["double"])
+        self.points = y
+
+
+@njit(cache=True)
+def _fill_forces(s, f):
+    """Copy the forces f (N, 3) into rows 3..5 of the packed sources s (6, N'); False if
+    an entry is NaN or infinite (one compiled pass)."""
+    finite = True
+    for j in range(f.shape[0]):
+        for a in range(3):
+            v = f[j, a]
+            finite &= abs(v) < np.inf
+            s[3 + a, j] = v
+    return finite
+
+
+def stokeslet_sum_packed(targets: np.ndarray, points: PackedPoints, forces: np.ndarray,
+                         parallel: bool = True) -> np.ndarray:
+    """:func:`stokeslet_sum` in double precision at the packed ``points`` (a
+    :class:`PackedPoints`) with the point forces ``forces`` (N, 3): the same loops, the
+    points' checks and packing done once. (M, 3)."""
+    _check_parallel(parallel)
+    x, x_extent = _points_and_extent("targets", targets)
+    f = np.asarray(forces)
+    if f.shape != points.points.shape or f.dtype.kind not in "iuf":
+        raise ValueError(f"forces must be a real array of shape {points.points.shape}, "
+                         f"got {f.dtype} {f.shape}")
+    s = points.packed.copy()
+    if not _fill_forces(s, np.ascontiguousarray(f, dtype=np.float64)):
+        raise ValueError("forces contains NaN or infinite values")
+    out = np.empty((x.shape[0], 3))
+    if x.size == 0 or s.shape[1] == 0:
+        out[:] = 0.0
+        return out
+    centre, scale = _frame(x, x_extent, points.points, points.extent, "double")
+    if scale != 1.0:
+        x = (x - centre) * scale
+        s[:3] = (s[:3] - centre[:, None]) * scale
+    _loop("sum", "double", parallel)(x, s, out)
+    return out if scale == 1.0 else scale * out
 
 
 def stokeslet_sum3_packed(targets: np.ndarray, sources: Sources3,

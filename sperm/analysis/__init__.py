@@ -12,6 +12,7 @@ from flowviz.base.lazy import lazy_exports
 
 #: public name -> module that defines it
 _LAZY = {
+    "amplitude_drift": "sperm.analysis.metrics",
     "analyze": "sperm.analysis.metrics",
     "analyze_run": "sperm.analysis.metrics",
     "RunAnalysis": "sperm.analysis.metrics",

@@ -314,3 +314,52 @@ def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = Non
         As :func:`analyze_run`.
     """
     return analyze_run(source, tau0=tau0, transient=transient, track=track).summary()
+
+
+def amplitude_drift(source, t_start: float, t_end: float,
+                    track: str = TRACKED_POINTS[0]) -> float:
+    """(A_late - A_early) / A: how much the beat still changes over a window of a run.
+
+    The beats are the whole beats that :func:`analyze_run` finds in [t_start, t_end]
+    (no transient discarded); A is the tracked point's amplitude over all of them
+    (:func:`analyze`'s ``amplitude``), A_early and A_late the same over the first and
+    the last n // 2 of the n beats, on the same beat edges. Near a crossover a beat
+    relaxes over several beats (docs/model.md §15.8): a window whose metrics still
+    hold that transient has a drift well above the beat-to-beat scatter (below 1e-3
+    once settled). NaN if the window holds fewer than two whole beats.
+
+    Parameters
+    ----------
+    source : str, path-like or xarray.Dataset
+        A run file, or a Dataset following the run file contract.
+    t_start, t_end : float
+        The window (units of tau0), e.g. :func:`analyze`'s t_start and t_end.
+    track : str, optional
+        One of TRACKED_POINTS.
+    """
+    checks.choice("track", track, TRACKED_POINTS)
+    ds, name = _open(source)
+    times = np.asarray(ds["time"].values, dtype=np.float64)
+    pad = 0.5 * float(np.min(np.diff(times))) if times.size > 1 else 0.0
+    window = ds.sel(time=slice(t_start - pad, t_end + pad))
+    run = analyze_run(window, transient=0.0, track=track)
+    if not run.beat.oscillating or run.head is None:
+        return math.nan
+    edges = np.asarray(run.beat.beat_edges)
+    n = edges.size - 1
+    if n < 2:
+        return math.nan
+    t = np.asarray(window["time"].values, dtype=np.float64)
+    arrays = {v: np.asarray(window[v].values, dtype=np.float64)
+              for v in ("x", "head_center", "head_angle")}
+    xy = tracked_path(arrays["x"], arrays["head_center"], arrays["head_angle"],
+                      window.attrs.get("head_semi_axes", (0.0, 0.0, 0.0)), track)
+    tethered = str(window.attrs.get("base", "free")) == "clamped"
+
+    def amplitude(beat_edges) -> float:
+        return head_path(t, xy, beat_edges, head_angle=arrays["head_angle"],
+                         tethered=tethered).amplitude
+
+    half = n // 2
+    return float((amplitude(edges[n - half:]) - amplitude(edges[: half + 1]))
+                 / run.head.amplitude)

@@ -33,8 +33,8 @@ from sperm.cli.run import (
 
 #: the columns of the loop table (--json and the printed table)
 COLUMNS = ("Sp", "branch", "mu_a", "status", "amplitude", "concavity", "mode", "frequency",
-           "speed", "head_rotation", "wave_number", "pca_variance", "n_beats", "t_reached",
-           "error")
+           "speed", "head_rotation", "wave_number", "pca_variance", "n_beats", "drift",
+           "t_reached", "error")
 
 
 def add_parser(subparsers) -> None:
@@ -99,7 +99,7 @@ def table(records: list[dict]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sperm.hysteresis import LOOP_NAME, RAMP_FIELDS
+    from sperm.hysteresis import DRIFT_WARN, LOOP_NAME, RAMP_FIELDS
     from sperm.io import state_at
     from sperm.params import ParameterError
 
@@ -133,6 +133,11 @@ def run(args: argparse.Namespace) -> int:
     for r in failed:
         print(f"  Sp = {r['Sp']:g}, {r['branch']}, mu_a = {r['mu_a']:g}: {r['status']}: "
               f"{r['error']}")
+    unsettled = [r for r in records if r["drift"] is not None and abs(r["drift"]) > DRIFT_WARN]
+    for r in unsettled:
+        print(f"  Sp = {r['Sp']:g}, {r['branch']}, mu_a = {r['mu_a']:g}: not settled: the "
+              f"amplitude changed by {100 * r['drift']:+.2g} % across the beats analysed; "
+              f"its metrics hold a transient (a longer --transient settles it)")
     return 0
 
 

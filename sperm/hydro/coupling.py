@@ -57,6 +57,20 @@ def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
+def _slip(scale, v_t0, v_n0, omega, spin, incident):
+    """S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f at the collocation points,
+    raveled (3 Nh,): the right-hand side of the head's tractions, paper Eqs. (27), (29);
+    spin (Nh, 3) the rotation field e_z x (x_h - x(0)), incident (Nh, 3) A_hf f_f."""
+    nh = spin.shape[0]
+    u = np.empty(3 * nh)
+    for e in range(nh):
+        u[3 * e] = scale * (v_t0 + omega * spin[e, 0]) - incident[e, 0]
+        u[3 * e + 1] = scale * (v_n0 + omega * spin[e, 1]) - incident[e, 1]
+        u[3 * e + 2] = scale * (omega * spin[e, 2]) - incident[e, 2]
+    return u
+
+
 class JunctionRule:
     """The flagellum-to-head line rule of A_hf (docs/model.md section 7.3).
 
@@ -284,11 +298,11 @@ class HeadCoupling:
         (the records) keeps the cell force- and torque-free to round-off.
         """
         a_inv = self.A_inv if checks.precision(precision) == "double" else self.A_inv32
-        R = sol.rotation
-        rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * self.spin
-        u = self.scale * rigid
         if self.nonlocal_:
-            points, fb = self.rule.sources(self.body_points(sol), sol.f_flagellum @ R)
-            u = u - stokeslet_sum(self.collocation, points, fb, parallel=False)
-        return _matvec(a_inv, np.ascontiguousarray(u).ravel()).reshape(-1, 3)
+            points, fb = self.rule.sources(self.body_points(sol), sol.f_flagellum @ sol.rotation)
+            incident = stokeslet_sum(self.collocation, points, fb, parallel=False)
+        else:
+            incident = np.zeros(self.collocation.shape)
+        u = _slip(float(self.scale), float(sol.v_t0), float(sol.v_n0), sol.omega, self.spin, incident)
+        return _matvec(a_inv, u).reshape(-1, 3)
 
