@@ -37,8 +37,9 @@ class SplitMotorSwimmer(Swimmer):
     def rate(self, y_star, y_expl, h, lag):
         nf = self.nf
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
-        sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h), lag,
-                                y_expl[:nf])
+        u_d, border = self.split_lag(lag)
+        sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h, border=border),
+                                u_d, y_expl[:nf])
         delta_dot = sol.phi_dot - sol.phi_dot[0]
         lagged = delta_dot if self._previous is None else self._previous
         self._previous = delta_dot
@@ -46,7 +47,8 @@ class SplitMotorSwimmer(Swimmer):
         self.last_solution = sol
         self.last_powers = self.step_powers(sol, n_plus, n_minus, y_expl[:nf] + h * sol.phi_dot)
         ydot = self.pack(sol.phi_dot, ndot[0], ndot[1], sol.base_velocity)
-        return ydot, lambda: self.disturbance(sol, self.head_traction(sol, "single"))
+        return ydot, lambda: self.lag_of(sol, self.disturbance(sol, self.head_traction(sol,
+                                                                                       "single")))
 
 
 def main() -> None:

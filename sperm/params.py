@@ -95,9 +95,10 @@ class Params:
         [0, 0.1]; 0 for fixed steps dt. Default TOL_DEFAULT.
     lag_interval : float
         Time between evaluations of the disturbance velocity u^d = K[f] + H[f_h]
-        (units of tau0), in [0, 0.1]: in between, the steps extrapolate it in time
-        from its last evaluations (docs/model.md §8.7); 0 evaluates it after
-        every step, the paper's lag. Default LAG_INTERVAL_DEFAULT.
+        and of the head's border-row sums (units of tau0), in [0, 0.1]: in between,
+        the steps extrapolate both in time from their last evaluations
+        (docs/model.md §8.7); 0 evaluates u^d after every step, the paper's lag,
+        and the border sums at every step. Default LAG_INTERVAL_DEFAULT.
     save_every : int
         Records are saved every save_every * dt of time (every save_every
         steps when tol = 0), >= 1. Default 20.

@@ -34,6 +34,9 @@ __all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "initial_state", "sim
 FLUSH_EVERY = 50
 #: initial-perturbation modes cos(k pi s), k = 1..N_MODES
 N_MODES = 4
+#: whether the multirate lag (lag_interval > 0) carries the border rows' sums P_k with
+#: u^d (docs/model.md §8.7); False evaluates them at every step, as lag_interval = 0 does
+BORDER_LAG = True
 #: the disturbance iteration at t = 0 stops at this relative change
 DISTURBANCE_TOL = 1e-12
 DISTURBANCE_MAXITER = 500
@@ -160,6 +163,14 @@ class Simulation:
         checkpoint = _checkpoint
         if isinstance(initial, RunState):
             checkpoint, works = self._continuation(initial)
+        sw = self.swimmer
+        # the multirate lag carries the border sums too (§8.7), but not where a
+        # checkpoint holds u^d alone (written before, or with lag_interval = 0): such a
+        # run continues with its border rows evaluated every step, as it was computed
+        old_lag = checkpoint is not None and np.shape(checkpoint.get("disturbance", ()))[1:2] \
+            == (params.Nf,)
+        sw.border_lag = (BORDER_LAG and params.lag_interval > 0.0 and sw.free and sw.nonlocal_
+                         and not old_lag)
         if checkpoint is not None:
             history, sizes, controller, self.step_count, self._time = self._restore(checkpoint)
             lag_points = self._restore_lag_points(checkpoint)
@@ -251,7 +262,7 @@ class Simulation:
             change = np.abs(new - u).max()
             u = new
             if change <= DISTURBANCE_TOL * max(np.abs(u).max(), 1e-300):
-                return u
+                return sw.lag_of(sol, u)
         warnings.warn(
             f"the disturbance velocity at t = 0 did not converge in {DISTURBANCE_MAXITER} "
             f"iterations (last change {change:.3g}) at Nf = {self.params.Nf}, "
@@ -259,7 +270,14 @@ class Simulation:
             RuntimeWarning,
             stacklevel=3,
         )
-        return np.zeros((sw.nf, 3))
+        return sw.lag_of(sol, np.zeros((sw.nf, 3)))
+
+    def _lag_rows_fit(self, n: int) -> bool:
+        """Whether a checkpoint's lagged quantity of n rows continues this run: u^d alone
+        (Nf) without border_lag, or u^d and the border sums (border_lag_rows), whose
+        sums go unused without border_lag."""
+        sw = self.swimmer
+        return n == sw.lag_rows or (not sw.border_lag and n == sw.border_lag_rows)
 
     def _restore_lag_points(self, checkpoint: dict[str, Any]):
         """The multirate lag's evaluations of a checkpoint (§8.7), or None if it has none
@@ -269,10 +287,13 @@ class Simulation:
             return None
         ages = np.asarray(checkpoint["lag_ages"], dtype=np.float64)
         values = np.asarray(checkpoint["lag_values"], dtype=np.float64)
-        if ages.ndim != 1 or values.shape != (ages.size, self.params.Nf, 3) or ages.size == 0:
+        rows = self.swimmer.lag_rows
+        if (ages.ndim != 1 or values.ndim != 3 or values.shape[0] != ages.size
+                or not self._lag_rows_fit(values.shape[1]) or values.shape[2] != 3
+                or ages.size == 0):
             raise ValueError(f"checkpoint lag_ages {ages.shape} / lag_values {values.shape} do "
                              f"not fit Nf = {self.params.Nf}")
-        return list(zip(ages, values, strict=True))
+        return list(zip(ages, values[:, :rows], strict=True))
 
     def _restore(self, checkpoint: dict[str, Any]):
         """(history, step sizes, controller, step count, time) of a checkpoint()."""
@@ -289,10 +310,14 @@ class Simulation:
         state = np.asarray(checkpoint["state"], dtype=np.float64)
         lag = np.asarray(checkpoint["disturbance"], dtype=np.float64)
         ny = 3 * p.Nf + 3
-        if state.ndim != 2 or state.shape[1] != ny or lag.shape != (state.shape[0], p.Nf, 3):
+        rows = self.swimmer.lag_rows  # a checkpoint's border sums go unused without border_lag
+        if (state.ndim != 2 or state.shape[1] != ny or lag.ndim != 3
+                or lag.shape[0] != state.shape[0] or not self._lag_rows_fit(lag.shape[1])
+                or lag.shape[2] != 3):
             raise ValueError(
                 f"checkpoint state {state.shape} / disturbance {lag.shape} do not fit Nf = {p.Nf}"
             )
+        lag = lag[:, :rows]
         step = int(checkpoint["step"])
         n_sizes = state.shape[0] - 1
         sizes = np.asarray(checkpoint["step_sizes"], dtype=np.float64)

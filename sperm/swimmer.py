@@ -530,6 +530,10 @@ class Swimmer:
         self._init_head()
         self._init_banded()
         self.last_solution: Solution | None = None
+        #: whether the lagged quantity of the time step carries the border sums P_k too,
+        #: extrapolated in time between evaluations as u^d is (docs/model.md §8.7); set
+        #: by sperm.simulation.Simulation for the multirate lag of a free nonlocal swimmer
+        self.border_lag = False
 
     def set_time(self, t: float) -> None:
         """Use the activity of time t, params.mu_a_at(t), from now on (a ramp of mu_a)."""
@@ -666,12 +670,16 @@ class Swimmer:
         n_minus: np.ndarray,
         x0: np.ndarray,
         gamma: float = 0.0,
+        border: np.ndarray | None = None,
     ) -> System:
         """Assemble and factorise the coupled system at one state (docs/model.md section 7).
 
         phi, n_plus, n_minus : (Nf,) shape and motor fractions (the coefficients);
         x0 : (3,) base position; gamma : weight of phidot in the new shape on which
-        the moment balance is imposed (0: the instantaneous rates). The banded part
+        the moment balance is imposed (0: the instantaneous rates); border : the
+        border sums P_k (3, Nf + Q, 3) of the border rows, or None (default) to
+        evaluate them at this state (HeadCoupling.border_sums; the time step passes
+        its extrapolated ones with :attr:`border_lag`, §8.7). The banded part
         is LU-factorised (LAPACK dgbtrf) and the 3 x 3 Schur complement of the
         border unknowns (v_t0, v_n0, phidot_0) formed, so that :meth:`solve_system`
         costs two triangular sweeps per right-hand side.
@@ -690,7 +698,8 @@ class Swimmer:
         if self.free:
             c = self.coupling
             R = rotation(phi[0])
-            C, schur = _border_rows(c.border_sums(R, x, x0), t, n, x, x0, phi_s, self.w,
+            P = c.border_sums(R, x, x0) if border is None else border
+            C, schur = _border_rows(P, t, n, x, x0, phi_s, self.w,
                                     self.junction_rule.node_weight,
                                     self.junction_rule.panel_split, R, self._d1.weights,
                                     c.resistance, Z)
@@ -740,9 +749,11 @@ class Swimmer:
         phi_expl: np.ndarray | None = None,
         gamma: float = 0.0,
     ) -> Solution:
-        """:meth:`system` then :meth:`solve_system` (phi_expl defaults to phi)."""
+        """:meth:`system` then :meth:`solve_system` (phi_expl defaults to phi), the border
+        rows evaluated at this state; u_d may be a lagged quantity (:meth:`split_lag`)."""
         sys_ = self.system(phi, n_plus, n_minus, x0, gamma)
-        return self.solve_system(sys_, u_d, sys_.phi if phi_expl is None else phi_expl)
+        return self.solve_system(sys_, self.split_lag(u_d)[0],
+                                 sys_.phi if phi_expl is None else phi_expl)
 
     # -- head tractions and the disturbance velocity ------------------------------
     def head_traction(self, sol: Solution, precision: str = "double") -> np.ndarray:
@@ -770,6 +781,33 @@ class Swimmer:
             u = u + self.head.single_layer(xb, f_head_body, parallel=False) @ sol.rotation.T
         return u
 
+    # -- the lagged quantity of the time step (docs/model.md §8.7) ---------------------
+    @property
+    def lag_rows(self) -> int:
+        """Rows (of 3) of the lagged quantity: u^d (Nf), then with :attr:`border_lag` the
+        border sums P_k, 3 (Nf + Q) rows (:attr:`border_lag_rows` in all)."""
+        return self.border_lag_rows if self.border_lag else self.nf
+
+    @property
+    def border_lag_rows(self) -> int:
+        """Rows of the lagged quantity with the border sums: Nf + 3 (Nf + Q)."""
+        return self.nf + 3 * (self.nf + self.junction_rule.panel_sigma.shape[0])
+
+    def split_lag(self, lag: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(u^d (Nf, 3), the border sums (3, Nf + Q, 3) or None) of a lagged quantity."""
+        lag = np.asarray(lag, dtype=np.float64)
+        if not self.border_lag:
+            return lag[: self.nf], None
+        return lag[: self.nf], lag[self.nf :].reshape(3, -1, 3)
+
+    def lag_of(self, sol: Solution, u_d: np.ndarray) -> np.ndarray:
+        """The lagged quantity of a solution: u_d and, with :attr:`border_lag`, the border
+        sums P_k at its geometry (HeadCoupling.border_sums), (lag_rows, 3)."""
+        if not self.border_lag:
+            return u_d
+        P = self.coupling.border_sums(sol.rotation, sol.x, sol.x0)
+        return np.concatenate([u_d, P.reshape(-1, 3)])
+
     # -- the rate of the state (stepper protocol, sperm.steppers) ---------------------
     def rate(self, y_star, y_expl, h, lag):
         """dy/dt for the linearly implicit step y_new = y_expl + h dy/dt (docs/model.md §8).
@@ -777,15 +815,17 @@ class Swimmer:
         The coupled system is built on the extrapolated state y_star with the
         extrapolated disturbance ``lag`` and the moment balance imposed on
         phi_expl + h phidot; the motor kinetics then use the new sliding rate and
-        treat the (linear in n) reaction and diffusion implicitly. Returns
-        (dy/dt, a function giving the u^d of the new forces, which the stepper
-        calls for accepted steps only; its head tractions apply A_hh^-1 in float32,
-        3e-8 relative, docs/model.md section 7.3) and keeps the solution in ``last_solution``
-        and its powers in ``last_powers``.
+        treat the (linear in n) reaction and diffusion implicitly. With
+        :attr:`border_lag` the lag also carries the border rows' sums P_k (§8.7).
+        Returns (dy/dt, a function giving the lagged quantity of the new forces,
+        :meth:`lag_of`, which the stepper calls for accepted steps only; its head
+        tractions apply A_hh^-1 in float32, 3e-8 relative, docs/model.md section 7.3)
+        and keeps the solution in ``last_solution`` and its powers in ``last_powers``.
         """
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
-        sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h), lag,
-                                y_expl[: self.nf])
+        u_d, border = self.split_lag(lag)
+        sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h, border=border),
+                                u_d, y_expl[: self.nf])
         p = self.params
         sub, diag, sup = self._diffusion
         ydot, p_a, p_d = _rate_tail(y_expl, sol.phi_dot, sol.base_velocity, n_plus, n_minus,
@@ -793,7 +833,8 @@ class Swimmer:
                                     sub, diag, sup, self.mu_a, p.mu, self.energy_weight, self.w)
         self.last_solution = sol
         self.last_powers = (p_a, p_d)
-        return ydot, lambda: self.disturbance(sol, self.head_traction(sol, "single"))
+        return ydot, lambda: self.lag_of(sol, self.disturbance(sol, self.head_traction(sol,
+                                                                                       "single")))
 
     def step_powers(self, sol: Solution, n_plus, n_minus, phi_new) -> tuple[float, float]:
         """(P_a, P_d) of a step's solution, as its balances hold them (docs/model.md §8b).
@@ -834,7 +875,8 @@ class Swimmer:
     def record(self, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:
         """Every per-step contract variable (flowviz.base.contract.TIME_SERIES) at state y.
 
-        The instantaneous solve (gamma = 0) at y with the disturbance u_d; forces,
+        The instantaneous solve (gamma = 0) at y with the disturbance u_d (or a lagged
+        quantity, :meth:`split_lag`), the border rows evaluated at y; forces,
         velocities and the energy budget (docs/model.md section 8b) all belong to it.
         """
         phi, n_plus, n_minus, x0 = self.unpack(y)

@@ -181,6 +181,61 @@ def test_checkpoint_continues_exactly(tol):
     np.testing.assert_array_equal(second.stepper.y, whole.stepper.y)
 
 
+def test_border_lag_keeps_the_beat(beating_free_run, monkeypatch):
+    """The multirate lag's border sums (docs/model.md §8.7), extrapolated between the
+    evaluations of u^d, against border rows evaluated every step on the same coarse
+    beat (BEATING_FREE): period, amplitude and speed agree to 1e-3 (measured at
+    Nf = 101, Nh = 320: 1e-5, 6e-5, 1.5e-4), and the lag carries the sums."""
+    import xarray as xr
+
+    import sperm.simulation as simulation
+    from sperm.analysis import analyze
+    from tests.conftest import BEATING_FREE
+
+    with xr.open_dataset(beating_free_run) as ds:
+        lagged = analyze(ds.sel(time=slice(None, 14.0)).load(), transient=6.0)
+    probe = Simulation(Params(**BEATING_FREE), progress=False)
+    assert probe.swimmer.border_lag
+    assert probe.stepper.lag.shape == (probe.swimmer.border_lag_rows, 3)
+    monkeypatch.setattr(simulation, "BORDER_LAG", False)
+    sim = Simulation(Params(**BEATING_FREE), progress=False)
+    assert not sim.swimmer.border_lag and sim.stepper.lag.shape == (BEATING_FREE["Nf"], 3)
+    every_step = analyze(sim.run(14.0), transient=6.0)
+    assert every_step["n_beats"] >= 2
+    for key in ("period", "amplitude", "speed"):
+        assert lagged[key] == pytest.approx(every_step[key], rel=1e-3), key
+
+
+def test_a_checkpoint_without_border_sums_continues_as_it_was_computed(monkeypatch):
+    """A checkpoint whose lag is u^d alone (written before the border lag, or with
+    BORDER_LAG off) continues with the border rows evaluated every step, bit for bit
+    the uninterrupted run; one with the sums continues under lag_interval = 0, which
+    does not use them."""
+    import sperm.simulation as simulation
+
+    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=5, perturbation=0.1, tol=1e-4)
+    monkeypatch.setattr(simulation, "BORDER_LAG", False)
+    whole = Simulation(p, progress=False)
+    whole.run(0.06)
+    first = Simulation(p, progress=False)
+    first.run(0.03)
+    old = first.checkpoint()
+    assert old["disturbance"].shape[1:] == (21, 3)
+    monkeypatch.setattr(simulation, "BORDER_LAG", True)
+    second = Simulation.from_checkpoint(p, old, progress=False)
+    assert not second.swimmer.border_lag
+    second.run(0.06)
+    np.testing.assert_array_equal(second.stepper.y, whole.stepper.y)
+    lagged = Simulation(p, progress=False)
+    lagged.run(0.03)
+    assert lagged.swimmer.border_lag
+    every = Simulation.from_checkpoint(p.replace(lag_interval=0.0), lagged.checkpoint(),
+                                       progress=False)
+    assert not every.swimmer.border_lag and every.stepper.lag.shape == (21, 3)
+    every.run(0.06)
+    assert np.all(np.isfinite(every.stepper.y))
+
+
 def test_adaptive_run_lands_on_the_save_times():
     """tol > 0: steps of varying size, each record exactly at k save_every dt (docs §8.6)."""
     p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=5, perturbation=0.1, tol=1e-5)

@@ -421,7 +421,7 @@ def test_fine_head_mesh_starts_and_steps_with_a_coarse_flagellum():
         sol = sw.solve_system(system, u, phi)
         return sw.disturbance(sol, sw.head_traction(sol))
 
-    u0 = sim.stepper.lag
+    u0 = sw.split_lag(sim.stepper.lag)[0]
     assert np.abs(loop(u0) - u0).max() < 1e-9 * np.abs(u0).max()
     base = loop(np.zeros_like(u0))
     gain = np.empty((u0.size, u0.size))

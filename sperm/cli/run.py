@@ -50,7 +50,7 @@ PARAM_OPTIONS = (
     ("--dt", "dt", "time step, or largest step when --tol > 0 (tau0), in (0, 0.1]"),
     ("--tol", "tol", "local error tolerance of the adaptive steps, in [0, 0.1]; 0: fixed dt"),
     ("--lag-interval", "lag_interval", "time between evaluations of the disturbance "
-     "velocity u^d (tau0), in [0, 0.1]; 0: every step"),
+     "velocity u^d and the head's border sums (tau0), in [0, 0.1]; 0: every step"),
     ("--save-every", "save_every", "a record every save_every * dt of time, >= 1"),
     ("--seed", "seed", "seed of the initial perturbation, >= 0"),
     ("--perturbation", "perturbation", "amplitude of the initial perturbation, >= 0"),
