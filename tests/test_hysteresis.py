@@ -169,6 +169,8 @@ def test_a_beating_start_gives_analysed_points(beating_free_run, tmp_path):
     assert np.all(ds.n_beats.values >= 2)
     assert np.all(np.isfinite(ds.amplitude.values))
     assert np.all(ds.frequency.values > 0)
+    # the first point continues the settled beat it starts from: no drift
+    assert abs(float(ds.drift.sel(branch="up", mu_a=5820.0))) < DRIFT_WARN
 
 
 def test_the_drift_sees_a_beat_that_has_not_settled(beating_free_run):

@@ -133,7 +133,9 @@ def run(args: argparse.Namespace) -> int:
     for r in failed:
         print(f"  Sp = {r['Sp']:g}, {r['branch']}, mu_a = {r['mu_a']:g}: {r['status']}: "
               f"{r['error']}")
-    unsettled = [r for r in records if r["drift"] is not None and abs(r["drift"]) > DRIFT_WARN]
+    top = max(r["mu_a"] for r in records)  # the down branch's top point is the up one's run
+    unsettled = [r for r in records if r["drift"] is not None and abs(r["drift"]) > DRIFT_WARN
+                 and not (r["branch"] == "down" and r["mu_a"] == top)]
     for r in unsettled:
         print(f"  Sp = {r['Sp']:g}, {r['branch']}, mu_a = {r['mu_a']:g}: not settled: the "
               f"amplitude changed by {100 * r['drift']:+.2g} % across the beats analysed; "
