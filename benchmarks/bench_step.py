@@ -18,11 +18,13 @@ the serial Stokeslet kernel's pairs per second from flowviz.base.kernels):
 - kinetics: the implicit motor update.
 
 ``--beats N`` also times N beats of three cases at the given resolution and the
-default adaptive steps (docs/model.md §8.6), each after its transient from rest:
+default adaptive steps (docs/model.md §8.6), each after its transient from rest
+(records in memory; ``--run-file`` writes them to a run file, as a sweep does):
 Sp = 4 at mu_a = 5820 (mode 1), Sp = 4 at 11928 (mode 2) and Sp = 8 at 4000. It
 prints seconds, accepted and rejected steps per beat, and the projected wall
 time of a 12 Sp x 15 mu_a x 20-beat map on 2 workers. ``--tol``, ``--dt``,
-``--scheme`` and ``--lag-interval`` change those Params fields for the cases.
+``--scheme``, ``--lag-interval`` and ``--save-every`` change those Params fields for
+the cases.
 """
 
 from __future__ import annotations
@@ -116,20 +118,30 @@ PERIOD_WINDOW = 8.0
 MAP_SHAPE = (12, 15, 20)
 
 
-def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, **fields) -> None:
+def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, run_file: bool = False,
+                **fields) -> None:
     """Seconds and steps per beat of BEAT_CASES at the defaults (docs/model.md §8.6).
 
     Each case runs from rest through its transient (untimed), then ``beats`` beats
     of its own period (timed); the period is the analysis' own (sperm.analysis).
     The projected wall time is that of a map of MAP_SHAPE (Sp x mu_a x beats, the
     transients not counted) at this case's cost per beat on ``workers`` workers.
+    The records are kept in memory, or with ``run_file`` written to a run file in a
+    temporary directory, as a sweep writes them (its compression and flushes; each
+    ``run`` call reopens the file, which copies it once for its shadow).
     """
+    import tempfile
+    from pathlib import Path
+
     from sperm.analysis import analyze
 
     n_sp, n_mu, n_beats = MAP_SHAPE
+    where = "with a run file" if run_file else "records in memory"
+    scratch = tempfile.TemporaryDirectory() if run_file else None
     for label, sp, mu_a, transient in BEAT_CASES:
         p = Params(Sp=sp, mu_a=mu_a, Nf=nf, Nh=nh, **fields)
-        sim = Simulation(p, progress=False)
+        output = None if scratch is None else Path(scratch.name) / f"Sp{sp:g}_{mu_a:g}.nc"
+        sim = Simulation(p, output=output, progress=False)
         try:
             sim.run(transient)
             ds = sim.run(transient + PERIOD_WINDOW)  # the period, from two or more beats
@@ -148,11 +160,13 @@ def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, **fields) -> N
         n_rej = (sim.stepper.n_rejected - rejected) / beats
         per_beat = wall / beats
         projected = n_sp * n_mu * n_beats * per_beat / workers
-        print(f"  {label} (mu_a = {mu_a:g}, period {period:.3f}): {per_beat:.2f} s per beat, "
-              f"{n_acc:.0f} steps + {n_rej:.0f} rejected per beat, "
+        print(f"  {label} (mu_a = {mu_a:g}, period {period:.3f}): {per_beat:.2f} s per beat "
+              f"({where}), {n_acc:.0f} steps + {n_rej:.0f} rejected per beat, "
               f"{1e3 * wall / ((n_acc + n_rej) * beats):.3f} ms per solve; a "
               f"{n_sp} x {n_mu} x {n_beats}-beat map: {projected / 3600:.2f} h on {workers} "
               f"workers")
+    if scratch is not None:
+        scratch.cleanup()
 
 
 def main() -> None:
@@ -167,14 +181,19 @@ def main() -> None:
     parser.add_argument("--scheme", default=None, help="Params.scheme of --beats")
     parser.add_argument("--lag-interval", type=float, default=None,
                         help="Params.lag_interval of --beats (0: u^d after every step)")
+    parser.add_argument("--save-every", type=int, default=None,
+                        help="Params.save_every of --beats")
+    parser.add_argument("--run-file", action="store_true",
+                        help="--beats write their records to a run file, as a sweep does")
     args = parser.parse_args()
     for nf, nh in zip(args.nf, args.nh, strict=True):
         bench(nf, nh, args.steps)
         if args.beats is not None:
             fields = {k: v for k, v in (("tol", args.tol), ("dt", args.dt),
                                         ("scheme", args.scheme),
-                                        ("lag_interval", args.lag_interval)) if v is not None}
-            bench_beats(nf, nh, args.beats, **fields)
+                                        ("lag_interval", args.lag_interval),
+                                        ("save_every", args.save_every)) if v is not None}
+            bench_beats(nf, nh, args.beats, run_file=args.run_file, **fields)
 
 
 if __name__ == "__main__":
