@@ -272,6 +272,41 @@ def _right_hand_side(u_d, t, n, phi_s, phi_e, active, d1w, d2w, xp, xn, mu):
 
 
 @njit(cache=True)
+def _band_solve(lu, kl, ku, piv, b):
+    """A^-1 b for the banded LU of LAPACK dgbtrf (lu in its storage, piv 0-based as scipy
+    returns it) and right-hand sides b (n, m): dgbtrs's operations in its order (the
+    row interchanges and L multipliers column by column, then the back substitution
+    with the band of U), every right-hand side in each sweep: dgbtrs's result to
+    round-off (tested; identical here) in 17 against 33 us for the time step's four
+    columns (the border columns and the right-hand side, docs/model.md §8.7)."""
+    n, m = b.shape
+    x = np.empty((n, m))
+    for i in range(n):
+        for c in range(m):
+            x[i, c] = b[i, c]
+    kd = kl + ku
+    for j in range(n - 1):
+        lm = min(kl, n - 1 - j)
+        r = piv[j]
+        if r != j:
+            for c in range(m):
+                x[r, c], x[j, c] = x[j, c], x[r, c]
+        for i in range(1, lm + 1):
+            a = lu[kd + i, j]
+            for c in range(m):
+                x[j + i, c] -= a * x[j, c]
+    for j in range(n - 1, -1, -1):
+        d = lu[kd, j]
+        for c in range(m):
+            x[j, c] /= d
+        for i in range(max(0, j - kd), j):
+            a = lu[kd + i - j, j]
+            for c in range(m):
+                x[i, c] -= a * x[j, c]
+    return x
+
+
+@njit(cache=True)
 def _unknowns(z, Z, C, schur, t, n, phi_s, d1w):
     """The border unknowns and the forces of a banded solution z = A^-1 rhs (docs §7.1).
 
@@ -684,6 +719,13 @@ class Swimmer:
         border unknowns (v_t0, v_n0, phidot_0) formed, so that :meth:`solve_system`
         costs two triangular sweeps per right-hand side.
         """
+        return self._system(phi, n_plus, n_minus, x0, gamma, border)[0]
+
+    def _system(self, phi, n_plus, n_minus, x0, gamma=0.0, border=None, u_d=None,
+                phi_expl=None):
+        """:meth:`system`, and with u_d and phi_expl also the banded solve of their
+        right-hand side (:meth:`solve_system`), in the same sweeps as the border
+        columns': (System, z or None)."""
         p = self.params
         phi = np.array(phi, dtype=np.float64)
         x0 = np.array(x0, dtype=np.float64)
@@ -694,7 +736,15 @@ class Swimmer:
         lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
-        Z, _ = lapack.dgbtrs(lu, self._l, self._u, B, piv, overwrite_b=1)
+        z = None
+        if u_d is None:
+            Z = _band_solve(lu, self._l, self._u, piv, B)
+        else:
+            columns = np.empty((B.shape[0], B.shape[1] + 1))
+            columns[:, :-1] = B
+            columns[:, -1] = self._rhs(u_d, t, n, phi_s, phi_expl, active)
+            solved = _band_solve(lu, self._l, self._u, piv, columns)
+            Z, z = np.ascontiguousarray(solved[:, :-1]), solved[:, -1].copy()
         if self.free:
             c = self.coupling
             R = rotation(phi[0])
@@ -706,7 +756,14 @@ class Swimmer:
         else:  # clamped: v_t0 = v_n0 = phidot_0 = 0 (a zero border)
             C, schur = np.zeros((3, self._n_band)), np.zeros((3, 3))
         return System(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=active, lu=lu,
-                      piv=piv, Z=Z, C=C, schur=schur)
+                      piv=piv, Z=Z, C=C, schur=schur), z
+
+    def _rhs(self, u_d, t, n, phi_s, phi_expl, active) -> np.ndarray:
+        """The right-hand side of docs/model.md section 7.1 (:meth:`solve_system`)."""
+        p = self.params
+        return _right_hand_side(np.asarray(u_d, dtype=np.float64), t, n, phi_s,
+                                np.asarray(phi_expl, dtype=np.float64), active,
+                                self._d1.weights, self._d2.weights, p.xi_par, p.xi_perp, p.mu)
 
     def solve_system(self, sys_: System, u_d: np.ndarray, phi_expl: np.ndarray) -> Solution:
         """Solve a factorised system for the disturbance u_d (Nf, 3) and the shape phi_expl.
@@ -715,12 +772,15 @@ class Swimmer:
         force balances and base conditions, and the moment balance's
         phi_expl_ss + mu_a nbar - mu (phi_expl - phi_expl(0)).
         """
-        p = self.params
+        rhs = self._rhs(u_d, sys_.t, sys_.n, sys_.phi_s, phi_expl, sys_.active)
+        z = _band_solve(sys_.lu, self._l, self._u, sys_.piv, rhs[:, None]).ravel()
+        return self._solution(sys_, z)
+
+    def _solution(self, sys_: System, z: np.ndarray) -> Solution:
+        """The unknowns of a factorised system from the banded solve z of its right-hand
+        side (docs/model.md section 7.1): the border by the Schur step, then T, N,
+        phidot and the forces."""
         t, n, phi_s = sys_.t, sys_.n, sys_.phi_s
-        rhs = _right_hand_side(np.asarray(u_d, dtype=np.float64), t, n, phi_s,
-                               np.asarray(phi_expl, dtype=np.float64), sys_.active,
-                               self._d1.weights, self._d2.weights, p.xi_par, p.xi_perp, p.mu)
-        z, _ = lapack.dgbtrs(sys_.lu, self._l, self._u, rhs, sys_.piv)
         tension, normal_force, phi_dot, border, f_flagellum, base_velocity = _unknowns(
             z, sys_.Z, sys_.C, sys_.schur, t, n, phi_s, self._d1.weights)
         return Solution(
@@ -824,8 +884,8 @@ class Swimmer:
         """
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
         u_d, border = self.split_lag(lag)
-        sol = self.solve_system(self.system(phi, n_plus, n_minus, x0, gamma=h, border=border),
-                                u_d, y_expl[: self.nf])
+        sol = self._solution(*self._system(phi, n_plus, n_minus, x0, h, border, u_d,
+                                           y_expl[: self.nf]))
         p = self.params
         sub, diag, sup = self._diffusion
         ydot, p_a, p_d = _rate_tail(y_expl, sol.phi_dot, sol.base_velocity, n_plus, n_minus,

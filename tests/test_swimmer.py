@@ -555,6 +555,30 @@ def test_rate_is_its_primitives_packed(rng):
     assert sw.last_powers == sw.step_powers(sol, n_plus, n_minus, phi_e + h * sol.phi_dot)
 
 
+def test_band_solve_is_lapacks_dgbtrs(rng):
+    """swimmer._band_solve on dgbtrf's LU equals LAPACK dgbtrs to round-off, for the
+    swimmer's own banded matrix (pivoting included) and for a random banded one with
+    row interchanges, one or several right-hand sides (docs/model.md §8.7)."""
+    from scipy.linalg import lapack
+
+    from sperm.swimmer import _band_solve
+
+    sw = Swimmer(FREE)
+    phi = project_tip(0.4 * np.sin(3.0 * sw.s))
+    sys_ = sw.system(phi, *(FREE.n0 * np.ones((2, sw.nf))), np.zeros(3), gamma=1e-3)
+    n, kl, ku = sys_.lu.shape[1], sw._l, sw._u
+    rand = np.zeros((2 * kl + ku + 1, 60))
+    rand[kl:] = rng.normal(size=(kl + ku + 1, 60))  # a banded matrix in dgbtrf storage
+    lu_r, piv_r, info = lapack.dgbtrf(rand, kl, ku)
+    assert info == 0 and np.any(piv_r != np.arange(60))
+    for lu, piv, size in ((sys_.lu, sys_.piv, n), (lu_r, piv_r, 60)):
+        for m in (1, 4):
+            b = rng.normal(size=(size, m))
+            ref, _ = lapack.dgbtrs(lu, kl, ku, b, piv)
+            np.testing.assert_allclose(_band_solve(lu, kl, ku, piv, b), ref, rtol=0,
+                                       atol=1e-13 * np.abs(ref).max())
+
+
 def test_compiled_combinations_are_the_numpy_expressions(rng):
     """steppers._combine and _milne (Eqs. (8.1), (8.2), (8.4)) and the error norm
     (swimmer._max_abs) equal their numpy expressions bit for bit, NaN included."""
