@@ -560,6 +560,7 @@ class Swimmer:
         #: the flagellum-to-head line rule of A_hf (sperm.hydro.coupling, docs §7.3)
         self.junction_rule = JunctionRule(self.w)
         self.scale = params.Sp**4 / params.xi_perp  # S = Sp^4/xi_perp, docs/model.md Eq. (1.1)
+        self._drag = (params.xi_par, params.xi_perp)  # the resistance coefficients, once
         self.free = params.base == "free"
         self.nonlocal_ = params.hydrodynamics == "nonlocal"
         self._init_head()
@@ -732,7 +733,7 @@ class Swimmer:
         phi_s, t, n, x, ab, B, active = _banded_system(
             phi, x0, np.asarray(n_plus, dtype=np.float64), np.asarray(n_minus, dtype=np.float64),
             self.mu_a, p.zeta, float(gamma), self.scale, self._d1.weights, self._d2.weights,
-            p.xi_par, p.xi_perp, p.Sp**4, p.mu, self._flat_src, self._flat_dst, self._n_rows)
+            *self._drag, p.Sp**4, p.mu, self._flat_src, self._flat_dst, self._n_rows)
         lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
@@ -763,7 +764,7 @@ class Swimmer:
         p = self.params
         return _right_hand_side(np.asarray(u_d, dtype=np.float64), t, n, phi_s,
                                 np.asarray(phi_expl, dtype=np.float64), active,
-                                self._d1.weights, self._d2.weights, p.xi_par, p.xi_perp, p.mu)
+                                self._d1.weights, self._d2.weights, *self._drag, p.mu)
 
     def solve_system(self, sys_: System, u_d: np.ndarray, phi_expl: np.ndarray) -> Solution:
         """Solve a factorised system for the disturbance u_d (Nf, 3) and the shape phi_expl.
