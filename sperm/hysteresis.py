@@ -85,18 +85,17 @@ def _grid(t: float, interval: float) -> float:
 
 
 def _analyse(path: Path, target: float, interval: float, transient: float,
-             track: str | None, drift: bool = False) -> tuple[dict, float]:
+             track: str | None, beats: int) -> tuple[dict, float]:
     """sperm.analyze of the records of ``path`` up to ``target``, and their last time;
-    with ``drift``, the metrics hold amplitude_drift over the beats analysed too."""
+    once ``beats`` whole beats are found, the metrics hold their amplitude_drift too."""
     from sperm.analysis import amplitude_drift, analyze
 
     kw = {} if track is None else {"track": track}
     with open_run(path) as ds:
         part = ds.sel(time=slice(None, target + 0.5 * interval)).load()
     metrics = analyze(part, transient=transient, **kw)
-    if drift:
-        metrics["drift"] = (amplitude_drift(part, metrics["t_start"], metrics["t_end"], **kw)
-                            if metrics["oscillating"] else math.nan)
+    if metrics["oscillating"] and metrics["n_beats"] >= beats:
+        metrics["drift"] = amplitude_drift(part, metrics["t_start"], metrics["t_end"], **kw)
     return metrics, float(part.time.values[-1])
 
 
@@ -175,11 +174,10 @@ def loop_point(fields: Mapping[str, Any], path: str, after: Mapping[str, Any] | 
         while True:
             actions.append(run_to(params, path, target, flush_every=flush_every,
                                   initial=state))
-            metrics, t_last = _analyse(path, target, interval, transient, track)
+            metrics, t_last = _analyse(path, target, interval, transient, track, beats)
             found = int(metrics["n_beats"]) if metrics["oscillating"] else 0
             if found >= beats:
                 status, error = "ok", ""
-                metrics, t_last = _analyse(path, target, interval, transient, track, True)
                 break
             if target >= t_cap - 1e-6 * interval:
                 status = "incomplete"

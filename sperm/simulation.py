@@ -272,12 +272,15 @@ class Simulation:
         )
         return sw.lag_of(sol, np.zeros((sw.nf, 3)))
 
-    def _lag_rows_fit(self, n: int) -> bool:
-        """Whether a checkpoint's lagged quantity of n rows continues this run: u^d alone
-        (Nf) without border_lag, or u^d and the border sums (border_lag_rows), whose
-        sums go unused without border_lag."""
+    def _lags_of(self, values: np.ndarray, levels: int) -> np.ndarray | None:
+        """A checkpoint's lagged quantities (levels, rows, 3) as this run uses them, or
+        None if they do not fit it: u^d alone (Nf rows) without border_lag, or u^d and
+        the border sums (border_lag_rows), whose sums go unused without border_lag."""
         sw = self.swimmer
-        return n == sw.lag_rows or (not sw.border_lag and n == sw.border_lag_rows)
+        fits = values.ndim == 3 and values.shape[0] == levels and values.shape[2] == 3 and (
+            values.shape[1] == sw.lag_rows
+            or (not sw.border_lag and values.shape[1] == sw.border_lag_rows))
+        return values[:, : sw.lag_rows] if fits else None
 
     def _restore_lag_points(self, checkpoint: dict[str, Any]):
         """The multirate lag's evaluations of a checkpoint (§8.7), or None if it has none
@@ -287,13 +290,11 @@ class Simulation:
             return None
         ages = np.asarray(checkpoint["lag_ages"], dtype=np.float64)
         values = np.asarray(checkpoint["lag_values"], dtype=np.float64)
-        rows = self.swimmer.lag_rows
-        if (ages.ndim != 1 or values.ndim != 3 or values.shape[0] != ages.size
-                or not self._lag_rows_fit(values.shape[1]) or values.shape[2] != 3
-                or ages.size == 0):
+        lags = self._lags_of(values, ages.size) if ages.ndim == 1 and ages.size else None
+        if lags is None:
             raise ValueError(f"checkpoint lag_ages {ages.shape} / lag_values {values.shape} do "
                              f"not fit Nf = {self.params.Nf}")
-        return list(zip(ages, values[:, :rows], strict=True))
+        return list(zip(ages, lags, strict=True))
 
     def _restore(self, checkpoint: dict[str, Any]):
         """(history, step sizes, controller, step count, time) of a checkpoint()."""
@@ -310,14 +311,11 @@ class Simulation:
         state = np.asarray(checkpoint["state"], dtype=np.float64)
         lag = np.asarray(checkpoint["disturbance"], dtype=np.float64)
         ny = 3 * p.Nf + 3
-        rows = self.swimmer.lag_rows  # a checkpoint's border sums go unused without border_lag
-        if (state.ndim != 2 or state.shape[1] != ny or lag.ndim != 3
-                or lag.shape[0] != state.shape[0] or not self._lag_rows_fit(lag.shape[1])
-                or lag.shape[2] != 3):
+        lags = self._lags_of(lag, state.shape[0]) if state.ndim == 2 else None
+        if lags is None or state.shape[1] != ny:
             raise ValueError(
                 f"checkpoint state {state.shape} / disturbance {lag.shape} do not fit Nf = {p.Nf}"
             )
-        lag = lag[:, :rows]
         step = int(checkpoint["step"])
         n_sizes = state.shape[0] - 1
         sizes = np.asarray(checkpoint["step_sizes"], dtype=np.float64)
@@ -327,7 +325,7 @@ class Simulation:
         controller = np.asarray(checkpoint["controller"], dtype=np.float64)
         if controller.shape != (2,):
             raise ValueError(f"checkpoint controller {controller.shape} must hold 2 values")
-        history = list(zip(state, lag, strict=True))
+        history = list(zip(state, lags, strict=True))
         return history, list(sizes), [float(c) for c in controller], step, float(checkpoint["time"])
 
     @classmethod

@@ -182,6 +182,27 @@ def tracked_path(x, head_center, head_angle, semi_axes, track: str) -> np.ndarra
     raise ValueError(f"track = {track!r} is not one of {TRACKED_POINTS}")
 
 
+def _beats(ds, name: str, transient: float | None):
+    """(t, arrays, kappa, beat) of a checked run: its times, the ANALYSIS_VARIABLES as
+    float64 arrays, the curvature and its periodicity after ``transient``
+    (flowviz.base.periodic); beat is the reason instead where the records cannot be
+    analysed (too short, not finite). RunFileError if time does not increase."""
+    t = np.asarray(ds["time"].values, dtype=np.float64)
+    arrays = {v: np.asarray(ds[v].values, dtype=np.float64) for v in ANALYSIS_VARIABLES}
+    if t.size < 3:
+        return t, arrays, None, "too short"
+    for v in ANALYSIS_VARIABLES:
+        if not np.all(np.isfinite(arrays[v])):
+            return t, arrays, None, f"non-finite values in {v}"
+    if not np.all(np.diff(t) > 0):
+        raise RunFileError(f"{name}: time must be strictly increasing")
+
+    from sperm.flagellum import curvature
+
+    kappa = curvature(arrays["phi"])
+    return t, arrays, kappa, periodicity(t, kappa, transient=transient)
+
+
 def analyze_run(
     source, *, tau0: float = DEFAULT_TAU0, transient: float | None = None,
     track: str = TRACKED_POINTS[0],
@@ -224,27 +245,12 @@ def analyze_run(
     if base != "clamped":
         head_drag = head_axial_drag(sp, xi_perp, _attr(ds, "head_semi_axes", name))
 
-    t = np.asarray(ds["time"].values, dtype=np.float64)
-    arrays = {v: np.asarray(ds[v].values, dtype=np.float64) for v in ANALYSIS_VARIABLES}
-
-    def fail(reason: str) -> RunAnalysis:
+    t, arrays, kappa, beat = _beats(ds, name, transient)
+    if isinstance(beat, str):  # records that cannot be analysed
         t0 = float(t[0]) if t.size else math.nan
         t1 = float(t[-1]) if t.size else math.nan
-        beat = Periodicity(math.nan, False, reason, t0, t1, 0, math.nan, math.nan)
+        beat = Periodicity(math.nan, False, beat, t0, t1, 0, math.nan, math.nan)
         return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag, track)
-
-    if t.size < 3:
-        return fail("too short")
-    for v in ANALYSIS_VARIABLES:
-        if not np.all(np.isfinite(arrays[v])):
-            return fail(f"non-finite values in {v}")
-    if not np.all(np.diff(t) > 0):
-        raise RunFileError(f"{name}: time must be strictly increasing")
-
-    from sperm.flagellum import curvature
-
-    kappa = curvature(arrays["phi"])
-    beat = periodicity(t, kappa, transient=transient)
     if not beat.oscillating:
         return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag, track)
     edges = beat.beat_edges
@@ -321,7 +327,8 @@ def amplitude_drift(source, t_start: float, t_end: float,
     """(A_late - A_early) / A: how much the beat still changes over a window of a run.
 
     The beats are the whole beats that :func:`analyze_run` finds in [t_start, t_end]
-    (no transient discarded); A is the tracked point's amplitude over all of them
+    (no transient discarded; only the beat detection and the tracked path are
+    computed); A is the tracked point's amplitude over all of them
     (:func:`analyze`'s ``amplitude``), A_early and A_late the same over the first and
     the last n // 2 of the n beats, on the same beat edges. Near a crossover a beat
     relaxes over several beats (docs/model.md §15.8): a window whose metrics still
@@ -339,19 +346,17 @@ def amplitude_drift(source, t_start: float, t_end: float,
     """
     checks.choice("track", track, TRACKED_POINTS)
     ds, name = _open(source)
+    check_run(ds, need=ANALYSIS_VARIABLES, source=name)
     times = np.asarray(ds["time"].values, dtype=np.float64)
     pad = 0.5 * float(np.min(np.diff(times))) if times.size > 1 else 0.0
     window = ds.sel(time=slice(t_start - pad, t_end + pad))
-    run = analyze_run(window, transient=0.0, track=track)
-    if not run.beat.oscillating or run.head is None:
+    t, arrays, _, beat = _beats(window, name, 0.0)
+    if isinstance(beat, str) or not beat.oscillating:
         return math.nan
-    edges = np.asarray(run.beat.beat_edges)
+    edges = np.asarray(beat.beat_edges)
     n = edges.size - 1
     if n < 2:
         return math.nan
-    t = np.asarray(window["time"].values, dtype=np.float64)
-    arrays = {v: np.asarray(window[v].values, dtype=np.float64)
-              for v in ("x", "head_center", "head_angle")}
     xy = tracked_path(arrays["x"], arrays["head_center"], arrays["head_angle"],
                       window.attrs.get("head_semi_axes", (0.0, 0.0, 0.0)), track)
     tethered = str(window.attrs.get("base", "free")) == "clamped"
@@ -362,4 +367,4 @@ def amplitude_drift(source, t_start: float, t_end: float,
 
     half = n // 2
     return float((amplitude(edges[n - half:]) - amplitude(edges[: half + 1]))
-                 / run.head.amplitude)
+                 / amplitude(edges))
