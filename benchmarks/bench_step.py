@@ -21,10 +21,10 @@ the serial Stokeslet kernel's pairs per second from flowviz.base.kernels):
 default adaptive steps (docs/model.md §8.6), each after its transient from rest
 (records in memory; ``--run-file`` writes them to a run file, as a sweep does):
 Sp = 4 at mu_a = 5820 (mode 1), Sp = 4 at 11928 (mode 2) and Sp = 8 at 4000. It
-prints seconds, accepted and rejected steps per beat, and the projected wall
-time of a 12 Sp x 15 mu_a x 20-beat map on 2 workers. ``--tol``, ``--dt``,
-``--scheme``, ``--lag-interval`` and ``--save-every`` change those Params fields for
-the cases.
+prints seconds, accepted and rejected steps and evaluations of u^d per beat, and the
+projected wall time of a 12 Sp x 15 mu_a x 20-beat map on 2 workers. ``--tol``, ``--dt``,
+``--scheme``, ``--lag-interval``, ``--lag-tol`` and ``--save-every`` change those
+Params fields for the cases.
 """
 
 from __future__ import annotations
@@ -86,8 +86,9 @@ def bench(nf: int, nh: int, steps: int) -> None:
     multirate.run(50 * p.dt)
     t_multirate = _best(multirate.stepper.step, max(3, steps // 3))
     print(f"\nNf = {nf}, Nh = {nh}: {1e3 * t_step:.3f} ms per step with u^d, "
-          f"{1e3 * t_multirate:.3f} ms per step at lag_interval = "
-          f"{multirate.params.lag_interval:g} (dt = {p.dt:g})")
+          f"{1e3 * t_multirate:.3f} ms per step at the default lag (lag_interval "
+          f"{multirate.params.lag_interval:g}, lag_tol {multirate.params.lag_tol:g}; "
+          f"dt = {p.dt:g})")
     for name, fn in parts.items():
         print(f"  {name:40s} {1e3 * _best(fn, reps):8.3f} ms")
 
@@ -150,6 +151,7 @@ def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, run_file: bool
                 print(f"  {label}: not oscillating by t = {transient + PERIOD_WINDOW:g}")
                 continue
             steps, rejected = sim.step_count, sim.stepper.n_rejected
+            evaluations = sim.stepper.n_lag_evaluations
             start = time.perf_counter()
             sim.run(sim.time + beats * period)
         except SimulationError as err:
@@ -158,10 +160,12 @@ def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, run_file: bool
         wall = time.perf_counter() - start
         n_acc = (sim.step_count - steps) / beats
         n_rej = (sim.stepper.n_rejected - rejected) / beats
+        n_lag = (sim.stepper.n_lag_evaluations - evaluations) / beats
         per_beat = wall / beats
         projected = n_sp * n_mu * n_beats * per_beat / workers
         print(f"  {label} (mu_a = {mu_a:g}, period {period:.3f}): {per_beat:.2f} s per beat "
-              f"({where}), {n_acc:.0f} steps + {n_rej:.0f} rejected per beat, "
+              f"({where}), {n_acc:.0f} steps + {n_rej:.0f} rejected and {n_lag:.0f} u^d "
+              f"evaluations per beat, "
               f"{1e3 * wall / ((n_acc + n_rej) * beats):.3f} ms per solve; a "
               f"{n_sp} x {n_mu} x {n_beats}-beat map: {projected / 3600:.2f} h on {workers} "
               f"workers")
@@ -181,6 +185,8 @@ def main() -> None:
     parser.add_argument("--scheme", default=None, help="Params.scheme of --beats")
     parser.add_argument("--lag-interval", type=float, default=None,
                         help="Params.lag_interval of --beats (0: u^d after every step)")
+    parser.add_argument("--lag-tol", type=float, default=None,
+                        help="Params.lag_tol of --beats (0: fixed intervals lag_interval)")
     parser.add_argument("--save-every", type=int, default=None,
                         help="Params.save_every of --beats")
     parser.add_argument("--run-file", action="store_true",
@@ -192,6 +198,7 @@ def main() -> None:
             fields = {k: v for k, v in (("tol", args.tol), ("dt", args.dt),
                                         ("scheme", args.scheme),
                                         ("lag_interval", args.lag_interval),
+                                        ("lag_tol", args.lag_tol),
                                         ("save_every", args.save_every)) if v is not None}
             bench_beats(nf, nh, args.beats, run_file=args.run_file, **fields)
 

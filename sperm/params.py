@@ -25,9 +25,12 @@ HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 BASE_CONDITIONS = ("free", "clamped")
 #: default local error tolerance of the adaptive time steps (docs/model.md §8.6)
 TOL_DEFAULT = 4e-4
-#: default time between evaluations of the disturbance velocity u^d (units tau0): the
-#: multirate lag of docs/model.md §8.7 (0 evaluates it after every step)
-LAG_INTERVAL_DEFAULT = 5e-3
+#: default largest time between evaluations of the disturbance velocity u^d (units
+#: tau0): the multirate lag of docs/model.md §8.7 (0 evaluates it after every step)
+LAG_INTERVAL_DEFAULT = 1e-2
+#: default tolerance of the adaptive lag intervals (relative extrapolation error of u^d,
+#: docs/model.md §8.7; 0: every interval lag_interval)
+LAG_TOL_DEFAULT = 0.2
 #: default motor diffusivity (units L^2 / tau0): a third of the 1e-2 that removes the
 #: second swimming mode, the largest of the values studied that keeps it (docs/model.md §15)
 D_DEFAULT = 3.33e-3
@@ -38,7 +41,7 @@ HYDRODYNAMICS = ("nonlocal", "local")
 
 
 _FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "epsilon", "dt", "tol",
-                 "lag_interval",
+                 "lag_interval", "lag_tol",
                  "perturbation", "mu_a_rate", "mu_a_t0")
 
 
@@ -94,11 +97,17 @@ class Params:
         Local error tolerance of the adaptive steps (docs/model.md §8.6), in
         [0, 0.1]; 0 for fixed steps dt. Default TOL_DEFAULT.
     lag_interval : float
-        Time between evaluations of the disturbance velocity u^d = K[f] + H[f_h]
-        and of the head's border-row sums (units of tau0), in [0, 0.1]: in between,
-        the steps extrapolate both in time from their last evaluations
+        Largest time between evaluations of the disturbance velocity u^d = K[f] +
+        H[f_h] and of the head's border-row sums (units of tau0), in [0, 0.1]: in
+        between, the steps extrapolate both in time from their last evaluations
         (docs/model.md §8.7); 0 evaluates u^d after every step, the paper's lag,
         and the border sums at every step. Default LAG_INTERVAL_DEFAULT.
+    lag_tol : float
+        Tolerance of the adaptive lag intervals, in [0, 1]: each evaluation of u^d
+        sets the time to the next one so that the extrapolation's relative error,
+        max |u^d - extrapolated| / max |u^d|, stays near lag_tol (docs/model.md
+        §8.7, Eq. (8.5) of sperm.steppers); 0 for fixed intervals lag_interval.
+        Default LAG_TOL_DEFAULT.
     save_every : int
         Records are saved every save_every * dt of time (every save_every
         steps when tol = 0), >= 1. Default 20.
@@ -152,6 +161,7 @@ class Params:
     dt: float = 1e-3
     tol: float = TOL_DEFAULT
     lag_interval: float = LAG_INTERVAL_DEFAULT
+    lag_tol: float = LAG_TOL_DEFAULT
     save_every: int = 20
     base: str = "free"
     hydrodynamics: str = "nonlocal"
@@ -204,6 +214,7 @@ class Params:
         number("dt", 0.0, 0.1, lo_open=True)
         number("tol", 0.0, 0.1, lo_open=False)
         number("lag_interval", 0.0, 0.1, lo_open=False)
+        number("lag_tol", 0.0, 1.0, lo_open=False)
         number("perturbation", 0.0, inf, lo_open=False, hi_open=True)
         for name, lo in (("Nf", 11), ("save_every", 1), ("seed", 0)):
             checks.integer(name, getattr(self, name), lo, error=ParameterError)
@@ -369,6 +380,8 @@ class Params:
                 data[key] = int(data[key])
         if "tol" in data and "lag_interval" not in data:
             data["lag_interval"] = 0.0  # a file written before the multirate lag
+        if "lag_interval" in data and "lag_tol" not in data:
+            data["lag_tol"] = 0.0  # a file written before the adaptive lag intervals
         return cls.from_dict(data)
 
     @classmethod

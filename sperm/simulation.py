@@ -174,6 +174,7 @@ class Simulation:
         if checkpoint is not None:
             history, sizes, controller, self.step_count, self._time = self._restore(checkpoint)
             lag_points = self._restore_lag_points(checkpoint)
+            lag_next = self._restore_lag_next(checkpoint)
             self._work = np.array(checkpoint["work"], dtype=np.float64)
         else:
             if initial is None:
@@ -185,7 +186,7 @@ class Simulation:
             self._time = initial.time if isinstance(initial, RunState) else 0.0
             self.swimmer.set_time(self._time)
             history, sizes, controller = [(y0, self._initial_disturbance(y0))], [], [None, None]
-            lag_points = None
+            lag_points = lag_next = None
             self.step_count = 0
             self._work = None  # set from the first record, below
         # a resumed run has saved its record at the current time; any other starts with one
@@ -195,7 +196,8 @@ class Simulation:
         self.stepper = Stepper(self.scheme, self.swimmer, params.dt, history, step_sizes=sizes,
                                tol=params.tol, next_step=controller[0],
                                last_error=controller[1], prepare=self._prepare_step,
-                               lag_interval=params.lag_interval, lag_points=lag_points)
+                               lag_interval=params.lag_interval, lag_points=lag_points,
+                               lag_tol=params.lag_tol, lag_next=lag_next)
         self.swimmer.set_time(self._time)
         if self._work is None:
             first = self.swimmer.record(*history[0])
@@ -296,6 +298,16 @@ class Simulation:
                              f"not fit Nf = {self.params.Nf}")
         return list(zip(ages, lags, strict=True))
 
+    def _restore_lag_next(self, checkpoint: dict[str, Any]) -> float | None:
+        """The adaptive lag's next interval of a checkpoint (Eq. (8.5)), or None if it has
+        none (written before the adaptive intervals: the stepper's first interval)."""
+        if "lag_next" not in checkpoint:
+            return None
+        lag_next = np.asarray(checkpoint["lag_next"], dtype=np.float64)
+        if lag_next.shape != () or not (np.isfinite(lag_next) and lag_next >= 0.0):
+            raise ValueError(f"checkpoint lag_next {lag_next!r} must be one finite number >= 0")
+        return float(lag_next)
+
     def _restore(self, checkpoint: dict[str, Any]):
         """(history, step sizes, controller, step count, time) of a checkpoint()."""
         p = self.params
@@ -384,8 +396,9 @@ class Simulation:
         the adaptive controller tries next and its last error norm (docs/model.md
         §8.6), ``lag_ages`` (m,) and ``lag_values`` (m, Nf, 3) the last
         evaluations of u^d of the multirate lag (§8.7; newest first, ages back
-        from the last record), and ``work`` (W_a, W_d, P_a, P_d) the
-        accumulated works with the powers of the last step.
+        from the last record), ``lag_next`` the interval the adaptive lag waits
+        for next (Eq. (8.5) of sperm.steppers), and ``work`` (W_a, W_d, P_a, P_d)
+        the accumulated works with the powers of the last step.
         """
         st = self.stepper
         return {
@@ -398,6 +411,7 @@ class Simulation:
             "controller": np.array([st.next_step, st.last_error]),
             "lag_ages": np.array([a for a, _ in st.lag_points], dtype=np.float64),
             "lag_values": np.stack([v for _, v in st.lag_points]),
+            "lag_next": np.float64(st.lag_next),
             "work": self._work.copy(),
         }
 

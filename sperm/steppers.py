@@ -45,6 +45,17 @@ in time of degree k - 1 through the last k evaluations (SBDF2: linear),
 and the level keeps that value. The lag loop then runs on the coarse times t_i
 with the gains of 8.2, and the lag adds an O(lag_interval^k) error.
 
+Adaptive lag intervals (``lag_tol`` > 0, docs/model.md §8.7): every evaluation
+measures the error of the extrapolation it replaces, e = the problem's
+``lag_error_norm(lag_new, lag_extrapolated)`` (relative), and sets the interval
+to the next one from the interval H just taken,
+
+    H_next = min(lag_interval, H min(2, max(0.5, 0.9 (lag_tol / e)^(1/k)))),    (8.5)
+
+the error of Eq. (8.4) being O(H^k); ``lag_interval`` is then the largest
+interval. The lag is evaluated after every step until the first estimate, so the
+intervals start at the step size and grow from there.
+
 Schemes are small classes registered by name in SCHEMES; Params.scheme names
 one. A k-step scheme starts with the lower-order members of its family
 (SBDF1, then SBDF2, ...), so it needs no start-up values.
@@ -70,6 +81,8 @@ __all__ = [
 SAFETY, GROW_MAX, SHRINK_MIN = 0.9, 2.0, 0.2
 #: an adaptive step shorter than this fraction of the largest step is a failure
 H_MIN_FRACTION = 1e-6
+#: bounds of H_next / H of the adaptive lag intervals (8.5)
+LAG_SHRINK_MIN, LAG_GROW_MAX = 0.5, 2.0
 
 
 class StepSizeError(RuntimeError):
@@ -88,6 +101,10 @@ class Problem(Protocol):
 
     def error_norm(self, est: np.ndarray, y: np.ndarray) -> float:
         """Size of the local error estimate est of a step to y (<= 1: accept). Adaptive only."""
+
+    def lag_error_norm(self, new: np.ndarray, extrapolated: np.ndarray) -> float:
+        """Relative size of the error of an extrapolated lag against its evaluation ``new``
+        (Eq. (8.5)). Adaptive lag intervals only."""
 
 
 class Scheme(ABC):
@@ -236,13 +253,20 @@ class Stepper:
         pairs, newest first, the age counted back from the newest level (at most
         ``scheme.order`` are kept); default: the newest level's lag, age 0.
         Only used with lag_interval > 0.
+    lag_tol : with lag_interval > 0, the tolerance of the adaptive lag intervals
+        (Eq. (8.5); the problem's lag_error_norm divides by it): lag_interval is then
+        the largest interval; 0 (default) keeps every interval lag_interval.
+    lag_next : the interval the adaptive lag waits for next (default 0 with
+        lag_tol > 0, an evaluation after every step until the first estimate of
+        Eq. (8.5); lag_interval without).
     """
 
     def __init__(self, scheme: Scheme, problem: Problem, dt: float, history,
                  step_sizes: Sequence[float] | None = None, tol: float = 0.0,
                  next_step: float | None = None, last_error: float | None = None,
                  prepare: Callable[[float], None] | None = None,
-                 lag_interval: float = 0.0, lag_points=None) -> None:
+                 lag_interval: float = 0.0, lag_points=None, lag_tol: float = 0.0,
+                 lag_next: float | None = None) -> None:
         if not history:
             raise ValueError("history must hold at least the initial (y, lag) pair")
         self.scheme = scheme
@@ -268,6 +292,13 @@ class Stepper:
         if not (np.isfinite(lag_interval) and lag_interval >= 0.0):
             raise ValueError(f"lag_interval must be finite and >= 0, got {lag_interval!r}")
         self.lag_interval = float(lag_interval)
+        if not (np.isfinite(lag_tol) and lag_tol >= 0.0):
+            raise ValueError(f"lag_tol must be finite and >= 0, got {lag_tol!r}")
+        self.lag_tol = float(lag_tol)
+        if lag_next is None:
+            lag_next = 0.0 if self.lag_tol > 0.0 else self.lag_interval
+        #: the age of the newest evaluation at which the lag is evaluated again
+        self.lag_next = float(lag_next)
         if lag_points is None:
             lag_points = [(0.0, self.history[-1][1])]
         #: (age, value) of the last evaluations of the lag, newest first (Eq. (8.4))
@@ -322,7 +353,7 @@ class Stepper:
         if self.lag_interval == 0.0:
             return True
         points = self.lag_points
-        return len(points) < self.scheme.order or points[0][0] + h >= self.lag_interval
+        return len(points) < self.scheme.order or points[0][0] + h >= self.lag_next
 
     def _accept(self, h: float, y_new: np.ndarray, lags) -> None:
         lag_new, lag_used = lags
@@ -330,9 +361,11 @@ class Stepper:
             lag_new = lag_new() if callable(lag_new) else lag_new
             self.n_lag_evaluations += 1
             if self.lag_interval > 0.0:
+                lag_new = np.require(lag_new, np.float64, "C")
                 older = [(a + h, v) for a, v in self.lag_points]
-                self.lag_points = [(0.0, np.require(lag_new, np.float64, "C")), *older][
-                    : self.scheme.order]
+                if self.lag_tol > 0.0 and len(older) == self.scheme.order:
+                    self._next_lag_interval(older[0][0], lag_new, lag_used)
+                self.lag_points = [(0.0, lag_new), *older][: self.scheme.order]
         else:
             lag_new = lag_used
             self.lag_points = [(a + h, v) for a, v in self.lag_points]
@@ -341,6 +374,15 @@ class Stepper:
         keep = self.scheme.steps + 1
         del self.history[:-keep]
         del self.step_sizes[: max(len(self.step_sizes) - (len(self.history) - 1), 0)]
+
+    def _next_lag_interval(self, interval: float, lag_new: np.ndarray,
+                           lag_extrapolated: np.ndarray) -> None:
+        """Eq. (8.5): the interval to the next evaluation of the lag from the error of
+        the extrapolation through ``scheme.order`` evaluations over ``interval``."""
+        e = self.problem.lag_error_norm(lag_new, lag_extrapolated) / self.lag_tol
+        factor = SAFETY * max(e, 1e-10) ** (-1.0 / self.scheme.order)
+        factor = min(LAG_GROW_MAX, max(LAG_SHRINK_MIN, factor))
+        self.lag_next = min(self.lag_interval, interval * factor)
 
     def local_error(self, y_new: np.ndarray, h: float, gamma: float, order: int):
         """Milne's estimate (8.2) of the local error of a step to y_new; None without history."""

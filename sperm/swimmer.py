@@ -445,6 +445,38 @@ def _rate_tail(y_expl, phi_dot, v0, n_plus, n_minus, n, f, h, eta, fbar, zeta, D
 
 
 @njit(cache=True)
+def _rate_core(lu, piv, kl, ku, B, P, free, u_d, phi_expl, t, n, x, x0, phi_s, active, R,
+               s_weight, node_weight, panel_split, d1w, d2w, D, xp, xn, mu, y_expl, n_plus,
+               n_minus, h, eta, fbar, zeta, diffusivity, sub, diag, sup, mu_a, w_energy):
+    """:meth:`Swimmer.rate` after the banded LU, in one compiled call (docs/model.md
+    sections 7, 8): the right-hand side (:func:`_right_hand_side`) solved with the border
+    columns B (:func:`_band_solve`), the border rows of the sums P (:func:`_border_rows`;
+    none if not ``free``, the clamp), the unknowns (:func:`_unknowns`) and the motors,
+    powers and dy/dt (:func:`_rate_tail`), as :meth:`Swimmer.system`,
+    :meth:`Swimmer.solve_system` and the tail do them one by one.
+    Returns (dy/dt, P_a, P_d, T, N, phidot, border, f_f, v(0))."""
+    rhs = _right_hand_side(u_d, t, n, phi_s, phi_expl, active, d1w, d2w, xp, xn, mu)
+    m, k = B.shape
+    columns = np.empty((m, k + 1))
+    for i in range(m):
+        for c in range(k):
+            columns[i, c] = B[i, c]
+        columns[i, k] = rhs[i]
+    solved = _band_solve(lu, kl, ku, piv, columns)
+    Z = np.ascontiguousarray(solved[:, :k])
+    z = solved[:, k].copy()
+    if free:
+        C, schur = _border_rows(P, t, n, x, x0, phi_s, s_weight, node_weight, panel_split, R,
+                                d1w, D, Z)
+    else:  # clamped: v_t0 = v_n0 = phidot_0 = 0 (a zero border)
+        C, schur = np.zeros((3, m)), np.zeros((3, 3))
+    tension, normal_force, phi_dot, border, f, v0 = _unknowns(z, Z, C, schur, t, n, phi_s, d1w)
+    ydot, p_a, p_d = _rate_tail(y_expl, phi_dot, v0, n_plus, n_minus, n, f, h, eta, fbar, zeta,
+                                diffusivity, sub, diag, sup, mu_a, mu, w_energy, s_weight)
+    return ydot, p_a, p_d, tension, normal_force, phi_dot, border, f, v0
+
+
+@njit(cache=True)
 def _max_abs(v):
     """max_i |v_i| of a flat array, NaN if any v_i is NaN (np.max(np.abs(v)), compiled): the
     error norm of an adaptive step (docs/model.md section 8.6)."""
@@ -565,6 +597,9 @@ class Swimmer:
         self.nonlocal_ = params.hydrodynamics == "nonlocal"
         self._init_head()
         self._init_banded()
+        #: the border arguments of _rate_core for a clamped filament, which has no border
+        #: rows: (P, D, node weights, first-panel split), empty
+        self._no_border = (np.zeros((3, 0, 3)), np.zeros((3, 3)), np.zeros(nf), np.zeros((2, 0)))
         self.last_solution: Solution | None = None
         #: whether the lagged quantity of the time step carries the border sums P_k too,
         #: extrapolated in time between evaluations as u^d is (docs/model.md §8.7); set
@@ -625,6 +660,15 @@ class Swimmer:
         (docs/model.md section 8.6).
         """
         return _max_abs(est)
+
+    def lag_error_norm(self, new: np.ndarray, extrapolated: np.ndarray) -> float:
+        """Relative error of an extrapolated lag (stepper protocol, Eq. (8.5) of
+        sperm.steppers): max |new - extrapolated| / max |new| of u^d and, with
+        :attr:`border_lag`, of the border sums, whichever is larger (docs/model.md §8.7).
+        """
+        parts = (slice(0, self.nf), slice(self.nf, None)) if self.border_lag else (slice(None),)
+        return max(_max_abs((new[part] - extrapolated[part]).ravel())
+                   / max(_max_abs(new[part].ravel()), 1e-300) for part in parts)
 
     def head_contact(self, y: np.ndarray) -> np.ndarray:
         """Indices of the flagellum nodes inside the head (free swimmer), else empty.
@@ -727,16 +771,9 @@ class Swimmer:
         """:meth:`system`, and with u_d and phi_expl also the banded solve of their
         right-hand side (:meth:`solve_system`), in the same sweeps as the border
         columns': (System, z or None)."""
-        p = self.params
         phi = np.array(phi, dtype=np.float64)
         x0 = np.array(x0, dtype=np.float64)
-        phi_s, t, n, x, ab, B, active = _banded_system(
-            phi, x0, np.asarray(n_plus, dtype=np.float64), np.asarray(n_minus, dtype=np.float64),
-            self.mu_a, p.zeta, float(gamma), self.scale, self._d1.weights, self._d2.weights,
-            *self._drag, p.Sp**4, p.mu, self._flat_src, self._flat_dst, self._n_rows)
-        lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
+        phi_s, t, n, x, lu, piv, B, active = self._banded(phi, x0, n_plus, n_minus, gamma)
         z = None
         if u_d is None:
             Z = _band_solve(lu, self._l, self._u, piv, B)
@@ -758,6 +795,19 @@ class Swimmer:
             C, schur = np.zeros((3, self._n_band)), np.zeros((3, 3))
         return System(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=active, lu=lu,
                       piv=piv, Z=Z, C=C, schur=schur), z
+
+    def _banded(self, phi, x0, n_plus, n_minus, gamma):
+        """The banded part of the system at one state, LU-factorised (LAPACK dgbtrf), and
+        its border columns: (phi_s, t, n, x, lu, piv, B, mu_a nbar) (:func:`_banded_system`)."""
+        p = self.params
+        phi_s, t, n, x, ab, B, active = _banded_system(
+            phi, x0, np.asarray(n_plus, dtype=np.float64), np.asarray(n_minus, dtype=np.float64),
+            self.mu_a, p.zeta, float(gamma), self.scale, self._d1.weights, self._d2.weights,
+            *self._drag, p.Sp**4, p.mu, self._flat_src, self._flat_dst, self._n_rows)
+        lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
+        return phi_s, t, n, x, lu, piv, B, active
 
     def _rhs(self, u_d, t, n, phi_s, phi_expl, active) -> np.ndarray:
         """The right-hand side of docs/model.md section 7.1 (:meth:`solve_system`)."""
@@ -885,13 +935,25 @@ class Swimmer:
         """
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
         u_d, border = self.split_lag(lag)
-        sol = self._solution(*self._system(phi, n_plus, n_minus, x0, h, border, u_d,
-                                           y_expl[: self.nf]))
         p = self.params
-        sub, diag, sup = self._diffusion
-        ydot, p_a, p_d = _rate_tail(y_expl, sol.phi_dot, sol.base_velocity, n_plus, n_minus,
-                                    sol.n, sol.f_flagellum, float(h), p.eta, p.fbar, p.zeta, p.D,
-                                    sub, diag, sup, self.mu_a, p.mu, self.energy_weight, self.w)
+        phi_s, t, n, x, lu, piv, B, active = self._banded(phi, x0, n_plus, n_minus, h)
+        R = rotation(phi[0])
+        if self.free:
+            c = self.coupling
+            P = c.border_sums(R, x, x0) if border is None else border
+            rule, D = self.junction_rule, c.resistance
+            node_weight, panel_split = rule.node_weight, rule.panel_split
+        else:
+            P, D, node_weight, panel_split = self._no_border
+        ydot, p_a, p_d, tension, normal_force, phi_dot, v, f, v0 = _rate_core(
+            lu, piv, self._l, self._u, B, P, self.free, u_d, y_expl[: self.nf], t, n, x, x0,
+            phi_s, active, R, self.w, node_weight, panel_split, self._d1.weights,
+            self._d2.weights, D, self._drag[0], self._drag[1], p.mu, y_expl,
+            n_plus, n_minus, float(h), p.eta, p.fbar, p.zeta, p.D, *self._diffusion, self.mu_a,
+            self.energy_weight)
+        sol = Solution(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, tension=tension,
+                       normal_force=normal_force, phi_dot=phi_dot, v_t0=float(v[0]),
+                       v_n0=float(v[1]), base_velocity=v0, f_flagellum=f)
         self.last_solution = sol
         self.last_powers = (p_a, p_d)
         return ydot, lambda: self.lag_of(sol, self.disturbance(sol, self.head_traction(sol,

@@ -140,6 +140,20 @@ def test_attrs_round_trip_through_netcdf(tmp_path):
         assert Params.from_attrs(ds.attrs) == p
 
 
+def test_files_of_older_versions_read_as_they_were_computed():
+    """A file without lag_interval (before the multirate lag) read as u^d after every
+    step; one without lag_tol (before the adaptive lag intervals) as fixed intervals."""
+    attrs = Params(**BASE).to_attrs()
+    del attrs["lag_tol"]
+    p = Params.from_attrs(attrs)
+    assert (p.lag_interval, p.lag_tol) == (Params(**BASE).lag_interval, 0.0)
+    del attrs["lag_interval"]
+    assert Params.from_attrs(attrs).lag_interval == 0.0
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ParameterError, match="lag_tol"):
+            Params(**BASE, lag_tol=bad)
+
+
 def test_replace_validates():
     p = Params(**BASE)
     assert p.replace(Sp=5.0).Sp == 5.0

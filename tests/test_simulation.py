@@ -25,9 +25,10 @@ def _phi_at(p: Params, t_end: float) -> np.ndarray:
                           ("nonlocal", "sbdf1", 1, 0), ("local", "sbdf2", 2, 0)])
 def test_time_convergence_of_the_nonlinear_run(hydrodynamics, scheme, order, lag_steps):
     """phi(t = 0.4) for dt, dt/2, dt/4: successive differences fall by 2^order; with
-    the multirate lag (docs/model.md §8.7) evaluated every lag_steps steps too."""
+    the multirate lag (docs/model.md §8.7) evaluated every lag_steps steps too (fixed
+    intervals, lag_tol = 0, so that the lag's interval scales with dt)."""
     p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, perturbation=0.2, hydrodynamics=hydrodynamics,
-               scheme=scheme, save_every=25, tol=0.0)
+               scheme=scheme, save_every=25, tol=0.0, lag_tol=0.0)
     phis = [_phi_at(p.replace(dt=dt, lag_interval=lag_steps * dt), 0.4)
             for dt in (4e-3, 2e-3, 1e-3)]
     e1 = np.abs(phis[0] - phis[1]).max()
@@ -133,10 +134,12 @@ def test_nonlocal_swimmer_beats_and_swims():
 
 # -- the run file, checkpoints and the contract ------------------------------------------------
 def test_multirate_lag_keeps_the_beat(beating_free_run):
-    """u^d every lag_interval = 5e-3 (the default) instead of every step: the coarse beat
-    of Sp = 4, mu_a = 5820 (tests/conftest.py BEATING_FREE) keeps its period, amplitude
-    and speed to 0.5 % over t = 6..14 (docs/model.md §8.7: 0.07 % at Nf = 101, Nh = 320),
-    with u^d evaluated after fewer than half of the steps."""
+    """u^d at the default adaptive lag intervals (lag_tol = 0.2, at most lag_interval =
+    1e-2) instead of after every step: the coarse beat of Sp = 4, mu_a = 5820
+    (tests/conftest.py BEATING_FREE) keeps its period, amplitude and speed to 0.5 % over
+    t = 6..14 (docs/model.md §8.7: 0.15 % at Nf = 101, Nh = 320, against tol / 10), with
+    u^d evaluated after fewer than a quarter of the steps, and no interval longer than
+    lag_interval."""
     import xarray as xr
 
     from sperm.analysis import analyze
@@ -144,7 +147,8 @@ def test_multirate_lag_keeps_the_beat(beating_free_run):
 
     with xr.open_dataset(beating_free_run) as ds:
         multirate = analyze(ds.sel(time=slice(None, 14.0)).load(), transient=6.0)
-        assert Params.from_attrs(ds.attrs).lag_interval == 5e-3
+        stored = Params.from_attrs(ds.attrs)
+        assert (stored.lag_interval, stored.lag_tol) == (1e-2, 0.2)
     sim = Simulation(Params(**BEATING_FREE, lag_interval=0.0), progress=False)
     every_step = analyze(sim.run(14.0), transient=6.0)
     assert sim.stepper.n_lag_evaluations == sim.step_count
@@ -152,8 +156,9 @@ def test_multirate_lag_keeps_the_beat(beating_free_run):
     for key in ("period", "amplitude", "speed"):
         assert multirate[key] == pytest.approx(every_step[key], rel=5e-3), key
     probe = Simulation(Params(**BEATING_FREE), progress=False)
-    probe.run(1.0)
-    assert probe.stepper.n_lag_evaluations < probe.step_count / 2
+    probe.run(8.0)
+    # every interval at most lag_interval, overshot by less than a step (dt = 2e-3)
+    assert 8.0 / (1e-2 + 2e-3) <= probe.stepper.n_lag_evaluations < probe.step_count / 4
 
 
 def test_records_follow_the_contract_and_the_file_matches_memory(tmp_path):

@@ -14,7 +14,7 @@ import pytest
 from sperm import Params
 from sperm.simulation import Simulation, project_tip
 from sperm.steppers import SCHEMES, Stepper, get_scheme
-from sperm.swimmer import Swimmer, bending_energy, energy_weight
+from sperm.swimmer import Swimmer, bending_energy, energy_weight, rotation
 
 FREE = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, dt=1e-3, save_every=25, perturbation=0.05)
 
@@ -77,6 +77,46 @@ def test_multirate_lag_is_second_order_in_its_interval():
     every_step, n = _riccati_multirate(0.0)
     assert n == 2000
     assert every_step < errors[-1] / 10.0
+
+
+class _RiccatiLag(_Riccati):
+    def lag_error_norm(self, new, extrapolated):
+        return float(np.max(np.abs(new - extrapolated)) / np.max(np.abs(new)))
+
+
+def _riccati_adaptive_lag(lag_tol: float, dt: float = 1e-3, t_end: float = 2.0):
+    """(error, evaluations, the evaluations' times) with adaptive lag intervals up to 0.1."""
+    y0 = np.array([1.0])
+    stepper = Stepper(get_scheme("sbdf2"), _RiccatiLag(), dt, [(y0, y0**2)],
+                      lag_interval=0.1, lag_tol=lag_tol)
+    times = []
+    for k in range(round(t_end / dt)):
+        n = stepper.n_lag_evaluations
+        stepper.step()
+        if stepper.n_lag_evaluations > n:
+            times.append((k + 1) * dt)
+    return abs(stepper.y[0] - 1.0 / (1.0 + t_end)), stepper.n_lag_evaluations, np.array(times)
+
+
+def test_adaptive_lag_intervals_follow_their_tolerance():
+    """Eq. (8.5): the lag's relative extrapolation error held near lag_tol. The lag's
+    error is O(H^2) with H ~ lag_tol^(1/2), so the run's error falls about as lag_tol
+    (measured slope 0.86 over 1e-2..1e-5) and the evaluations grow (0.38); the intervals
+    start at the step, lengthen as the lag z = 1/(1 + t)^2 slows down (z'' = 6/(1 + t)^4)
+    and never exceed lag_interval."""
+    tols = np.array([1e-2, 1e-3, 1e-4, 1e-5])
+    runs = [_riccati_adaptive_lag(tol) for tol in tols]
+    errors = np.array([e for e, _, _ in runs])
+    counts = np.array([n for _, n, _ in runs])
+    assert np.all(np.diff(errors) < 0) and np.all(np.diff(counts) > 0), (errors, counts)
+    slope = np.polyfit(np.log(tols), np.log(errors), 1)[0]
+    assert 0.7 < slope < 1.2, (slope, errors)
+    growth = np.polyfit(np.log(tols), np.log(counts), 1)[0]
+    assert -0.6 < growth < -0.3, (growth, counts)
+    intervals = np.diff(runs[2][2])
+    assert intervals[0] == pytest.approx(1e-3)
+    assert intervals[-5:].mean() > 4.0 * intervals[5:10].mean(), intervals
+    assert intervals.max() <= 0.1 + 1e-3
 
 
 def _riccati_variable_error(n_steps: int, t_end: float = 2.0) -> float:
@@ -553,6 +593,35 @@ def test_rate_is_its_primitives_packed(rng):
     np.testing.assert_array_equal(ydot, sw.pack(sol.phi_dot, ndot[0], ndot[1],
                                                 sol.base_velocity))
     assert sw.last_powers == sw.step_powers(sol, n_plus, n_minus, phi_e + h * sol.phi_dot)
+
+
+@pytest.mark.parametrize(("base", "border_lag"), [("free", False), ("free", True),
+                                                  ("clamped", False)])
+def test_rate_solves_the_system_of_its_state(rng, base, border_lag):
+    """Swimmer.rate's compiled core (swimmer._rate_core) gives the solution of system and
+    solve_system at the extrapolated state with gamma = h and the shape phi_expl, bit for
+    bit: free (border sums at the state, or from the lag as the multirate lag passes
+    them) and clamped (no border rows)."""
+    sw = Swimmer(FREE.replace(base=base))
+    sw.border_lag = border_lag
+    nf = sw.nf
+    phi = project_tip(0.3 * np.sin(2.0 * sw.s))
+    y_star = sw.pack(phi, *(FREE.n0 * (1 + 0.2 * rng.random((2, nf)))), rng.normal(size=3))
+    y_expl = y_star + 1e-3 * rng.normal(size=y_star.shape)
+    phi_s, n_plus, n_minus, x0 = sw.unpack(y_star)
+    u_d = 0.01 * rng.normal(size=(nf, 3))
+    lag = u_d
+    if border_lag:
+        x = sw.system(phi_s, n_plus, n_minus, x0).x
+        lag = np.concatenate([u_d, sw.coupling.border_sums(rotation(phi_s[0]), x, x0)
+                              .reshape(-1, 3)])
+    h = 2e-3
+    sw.rate(y_star, y_expl, h, lag)
+    got = sw.last_solution
+    want = sw.solve(phi_s, n_plus, n_minus, x0, u_d, phi_expl=y_expl[:nf], gamma=h)
+    for field in ("x", "t", "n", "phi_s", "tension", "normal_force", "phi_dot", "v_t0", "v_n0",
+                  "base_velocity", "f_flagellum"):
+        np.testing.assert_array_equal(getattr(got, field), getattr(want, field), err_msg=field)
 
 
 def test_band_solve_is_lapacks_dgbtrs(rng):

@@ -297,10 +297,14 @@ def test_energy_budget_closes_over_whole_beats_of_the_large_beat():
     the power on the fluid P_d (0.52 % at Nf = 61, 1.11 % at Nf = 41, measured) and
     the time-stepping error, which the motors' fast switching makes large at fixed
     steps (time part 1.17 % at dt = 1e-3, Nf = 61) and the adaptive steps of
-    tol = 1e-4 make small (0.07 %). Measured here: residual 0.66 %, closure 0.70 %
-    (and at the defaults Nf = 101, Nh = 320, tol = 4e-4: 0.76 % / 0.78 %).
+    tol = 1e-4 make small (0.07 %). The residual W_a - W_d also holds the change of the
+    bending energy across the window, so the beats are those after the growth (t > 6,
+    tests/conftest.py): the automatic transient may take in the last growing beat
+    (from t = 5.2 at the default lag intervals: residual 1.55 %, closure 0.55 %).
+    Measured here: residual 0.58 %, closure 0.55 % (and at the defaults Nf = 101,
+    Nh = 320, tol = 4e-4: 0.33 % closure).
     """
-    a = sperm.analyze(sperm.simulate(BUDGET, BUDGET_T_END, progress=False))
+    a = sperm.analyze(sperm.simulate(BUDGET, BUDGET_T_END, progress=False), transient=6.0)
     assert a["n_beats"] >= 2, a
     assert abs(a["energy_residual"]) < 0.01, a["energy_residual"]
     assert abs(a["energy_closure"]) < 0.01, a["energy_closure"]

@@ -49,8 +49,10 @@ PARAM_OPTIONS = (
     ("--nh", "Nh", "head elements: 80, 320, 1280 or 5120"),
     ("--dt", "dt", "time step, or largest step when --tol > 0 (tau0), in (0, 0.1]"),
     ("--tol", "tol", "local error tolerance of the adaptive steps, in [0, 0.1]; 0: fixed dt"),
-    ("--lag-interval", "lag_interval", "time between evaluations of the disturbance "
+    ("--lag-interval", "lag_interval", "largest time between evaluations of the disturbance "
      "velocity u^d and the head's border sums (tau0), in [0, 0.1]; 0: every step"),
+    ("--lag-tol", "lag_tol", "tolerance of the adaptive intervals between evaluations of "
+     "u^d (relative extrapolation error), in [0, 1]; 0: every interval --lag-interval"),
     ("--save-every", "save_every", "a record every save_every * dt of time, >= 1"),
     ("--seed", "seed", "seed of the initial perturbation, >= 0"),
     ("--perturbation", "perturbation", "amplitude of the initial perturbation, >= 0"),
