@@ -477,6 +477,23 @@ def _rate_core(lu, piv, kl, ku, B, P, free, u_d, phi_expl, t, n, x, x0, phi_s, a
 
 
 @njit(cache=True)
+def _inside_head(phi, x0, d1w, junction, axes):
+    """Whether each flagellum node lies inside the head's spheroid (Swimmer.head_contact):
+    x of :func:`_frame`, body frame R^T (x - x0) + x_junction with R = rotation(phi(0)),
+    then (x/a1)^2 + (y/a2)^2 + (z/a3)^2 < 1; the junction node (on the surface) excluded."""
+    x = _frame(phi, x0, d1w)[3]
+    c, s = np.cos(phi[0]), np.sin(phi[0])
+    inside = np.zeros(phi.shape[0], dtype=np.bool_)
+    for i in range(1, phi.shape[0]):
+        dx, dy, dz = x[i, 0] - x0[0], x[i, 1] - x0[1], x[i, 2] - x0[2]
+        b0 = (dx * c + dy * s + junction[0]) / axes[0]
+        b1 = (-dx * s + dy * c + junction[1]) / axes[1]
+        b2 = (dz + junction[2]) / axes[2]
+        inside[i] = b0 * b0 + b1 * b1 + b2 * b2 < 1.0
+    return inside
+
+
+@njit(cache=True)
 def _max_abs(v):
     """max_i |v_i| of a flat array, NaN if any v_i is NaN (np.max(np.abs(v)), compiled): the
     error norm of an adaptive step (docs/model.md section 8.6)."""
@@ -593,6 +610,7 @@ class Swimmer:
         self.junction_rule = JunctionRule(self.w)
         self.scale = params.Sp**4 / params.xi_perp  # S = Sp^4/xi_perp, docs/model.md Eq. (1.1)
         self._drag = (params.xi_par, params.xi_perp)  # the resistance coefficients, once
+        self._semi_axes = np.array(params.head_semi_axes, dtype=np.float64)
         self.free = params.base == "free"
         self.nonlocal_ = params.hydrodynamics == "nonlocal"
         self._init_head()
@@ -681,12 +699,9 @@ class Swimmer:
         """
         if not self.free:
             return np.zeros(0, dtype=np.intp)
-        phi, _, _, x0 = self.unpack(y)
-        xb = (flagellum.shape(phi, x0) - x0) @ rotation(phi[0]) + self.junction
-        axes = np.asarray(self.params.head_semi_axes)
-        inside = np.sum((xb / axes) ** 2, axis=1) < 1.0
-        inside[0] = False
-        return np.nonzero(inside)[0]
+        phi, _, _, x0 = self.unpack(np.asarray(y, dtype=np.float64))
+        return np.nonzero(_inside_head(phi, x0, self._d1.weights, self.junction,
+                                       self._semi_axes))[0]
 
     def head_center(self, phi: np.ndarray, x0: np.ndarray) -> np.ndarray:
         """Centre of the head x0 - a1 t(0), lab frame (3,)."""
