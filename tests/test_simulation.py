@@ -161,6 +161,47 @@ def test_multirate_lag_keeps_the_beat(beating_free_run):
     assert 8.0 / (1e-2 + 2e-3) <= probe.stepper.n_lag_evaluations < probe.step_count / 4
 
 
+def test_the_default_steps_match_a_tenfold_tighter_tolerance(beating_free_run):
+    """Issue 13's accuracy target on the coarse beat of tests/conftest.py: period,
+    amplitude and speed at the default tolerance and lag (tol = 4e-4, lag_tol = 0.2)
+    within 0.5 % of a run with tol / 10, over t = 6..14 (measured: -0.0015 %, -0.009 %,
+    +0.096 %; at the defaults: test_the_defaults_match_a_tenfold_tighter_tolerance)."""
+    import xarray as xr
+
+    from sperm.analysis import analyze
+    from tests.conftest import BEATING_FREE
+
+    with xr.open_dataset(beating_free_run) as ds:
+        default = analyze(ds.sel(time=slice(None, 14.0)).load(), transient=6.0)
+    tight = analyze(Simulation(Params(**BEATING_FREE, tol=4e-5), progress=False).run(14.0),
+                    transient=6.0)
+    assert tight["n_beats"] >= 2
+    for key in ("period", "amplitude", "speed"):
+        assert default[key] == pytest.approx(tight[key], rel=5e-3), key
+
+
+def test_the_defaults_match_a_tenfold_tighter_tolerance():
+    """Issue 13's accuracy target at the defaults (Nf = 101, Nh = 320, tol = 4e-4, the
+    adaptive lag), Sp = 4, mu_a = 5820 started from its state at t = 8 for 12 tau0 and
+    analysed over the last 9: period, amplitude and speed within 0.5 % of tol / 10
+    (measured -0.065 %, -0.148 %, -0.161 %; docs/model.md §8.7), and the energy budget
+    closed to 1 % over whole beats (0.31 %). About 30 s."""
+    from sperm.analysis import analyze
+
+    start = Simulation(Params(Sp=4, mu_a=5820), progress=False)
+    start.run(8.0)
+    state = {name: arr for name, arr in zip(("phi", "n_plus", "n_minus", "x0"),
+                                            start.swimmer.unpack(start.stepper.y), strict=True)}
+    runs = {}
+    for tol in (4e-4, 4e-5):
+        sim = Simulation(Params(Sp=4, mu_a=5820, tol=tol), initial=state, progress=False)
+        runs[tol] = analyze(sim.run(12.0), transient=3.0)
+    assert runs[4e-5]["n_beats"] >= 2
+    for key in ("period", "amplitude", "speed"):
+        assert runs[4e-4][key] == pytest.approx(runs[4e-5][key], rel=5e-3), key
+    assert abs(runs[4e-4]["energy_closure"]) < 0.01
+
+
 def test_records_follow_the_contract_and_the_file_matches_memory(tmp_path):
     p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=10)
     mem = sperm.simulate(p, 0.05, progress=False)
