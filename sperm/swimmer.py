@@ -779,25 +779,10 @@ class Swimmer:
         border unknowns (v_t0, v_n0, phidot_0) formed, so that :meth:`solve_system`
         costs two triangular sweeps per right-hand side.
         """
-        return self._system(phi, n_plus, n_minus, x0, gamma, border)[0]
-
-    def _system(self, phi, n_plus, n_minus, x0, gamma=0.0, border=None, u_d=None,
-                phi_expl=None):
-        """:meth:`system`, and with u_d and phi_expl also the banded solve of their
-        right-hand side (:meth:`solve_system`), in the same sweeps as the border
-        columns': (System, z or None)."""
         phi = np.array(phi, dtype=np.float64)
         x0 = np.array(x0, dtype=np.float64)
         phi_s, t, n, x, lu, piv, B, active = self._banded(phi, x0, n_plus, n_minus, gamma)
-        z = None
-        if u_d is None:
-            Z = _band_solve(lu, self._l, self._u, piv, B)
-        else:
-            columns = np.empty((B.shape[0], B.shape[1] + 1))
-            columns[:, :-1] = B
-            columns[:, -1] = self._rhs(u_d, t, n, phi_s, phi_expl, active)
-            solved = _band_solve(lu, self._l, self._u, piv, columns)
-            Z, z = np.ascontiguousarray(solved[:, :-1]), solved[:, -1].copy()
+        Z = _band_solve(lu, self._l, self._u, piv, B)
         if self.free:
             c = self.coupling
             R = rotation(phi[0])
@@ -809,7 +794,7 @@ class Swimmer:
         else:  # clamped: v_t0 = v_n0 = phidot_0 = 0 (a zero border)
             C, schur = np.zeros((3, self._n_band)), np.zeros((3, 3))
         return System(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, active=active, lu=lu,
-                      piv=piv, Z=Z, C=C, schur=schur), z
+                      piv=piv, Z=Z, C=C, schur=schur)
 
     def _banded(self, phi, x0, n_plus, n_minus, gamma):
         """The banded part of the system at one state, LU-factorised (LAPACK dgbtrf), and
@@ -824,13 +809,6 @@ class Swimmer:
             raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
         return phi_s, t, n, x, lu, piv, B, active
 
-    def _rhs(self, u_d, t, n, phi_s, phi_expl, active) -> np.ndarray:
-        """The right-hand side of docs/model.md section 7.1 (:meth:`solve_system`)."""
-        p = self.params
-        return _right_hand_side(np.asarray(u_d, dtype=np.float64), t, n, phi_s,
-                                np.asarray(phi_expl, dtype=np.float64), active,
-                                self._d1.weights, self._d2.weights, *self._drag, p.mu)
-
     def solve_system(self, sys_: System, u_d: np.ndarray, phi_expl: np.ndarray) -> Solution:
         """Solve a factorised system for the disturbance u_d (Nf, 3) and the shape phi_expl.
 
@@ -838,15 +816,12 @@ class Swimmer:
         force balances and base conditions, and the moment balance's
         phi_expl_ss + mu_a nbar - mu (phi_expl - phi_expl(0)).
         """
-        rhs = self._rhs(u_d, sys_.t, sys_.n, sys_.phi_s, phi_expl, sys_.active)
-        z = _band_solve(sys_.lu, self._l, self._u, sys_.piv, rhs[:, None]).ravel()
-        return self._solution(sys_, z)
-
-    def _solution(self, sys_: System, z: np.ndarray) -> Solution:
-        """The unknowns of a factorised system from the banded solve z of its right-hand
-        side (docs/model.md section 7.1): the border by the Schur step, then T, N,
-        phidot and the forces."""
+        p = self.params
         t, n, phi_s = sys_.t, sys_.n, sys_.phi_s
+        rhs = _right_hand_side(np.asarray(u_d, dtype=np.float64), t, n, phi_s,
+                               np.asarray(phi_expl, dtype=np.float64), sys_.active,
+                               self._d1.weights, self._d2.weights, *self._drag, p.mu)
+        z = _band_solve(sys_.lu, self._l, self._u, sys_.piv, rhs[:, None]).ravel()
         tension, normal_force, phi_dot, border, f_flagellum, base_velocity = _unknowns(
             z, sys_.Z, sys_.C, sys_.schur, t, n, phi_s, self._d1.weights)
         return Solution(
