@@ -2,7 +2,7 @@
 
     python benchmarks/bench_step.py [--nf 101 --nh 320] [--steps 300] [--beats 2]
 
-For each configuration: the time of one SBDF2 step of the free nonlocal swimmer
+For each configuration: the time of one step (the default scheme) of the free nonlocal swimmer
 (docs/model.md sections 7, 8) and of its parts, and the floor that each part's
 operation count implies at the machine's measured rates (the dense matrix-vector
 product with A_hh^-1's float32 copy, summed in float64, as the step applies it, and

@@ -25,6 +25,13 @@ HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 BASE_CONDITIONS = ("free", "clamped")
 #: default local error tolerance of the adaptive time steps (docs/model.md §8.6)
 TOL_DEFAULT = 4e-4
+#: default time-stepping scheme and largest step (units tau0): SBDF3 at a cap of 2e-3
+#: takes 1.5-2x fewer steps than SBDF2 at 1e-3, at the same or better accuracy
+#: (docs/model.md §8.7, seventh pass)
+SCHEME_DEFAULT = "sbdf3"
+DT_DEFAULT = 2e-3
+#: default steps dt between records: a record every 0.02 tau0, about 150 per beat
+SAVE_EVERY_DEFAULT = 10
 #: default largest time between evaluations of the disturbance velocity u^d (units
 #: tau0): the multirate lag of docs/model.md §8.7 (0 evaluates it after every step)
 LAG_INTERVAL_DEFAULT = 1e-2
@@ -92,7 +99,7 @@ class Params:
         Head boundary elements, one of HEAD_MESH_SIZES. Default 320.
     dt : float
         Time step in units of tau0, in (0, 0.1]: the step (tol = 0) or the
-        largest step (tol > 0). Default 1e-3.
+        largest step (tol > 0). Default DT_DEFAULT = 2e-3.
     tol : float
         Local error tolerance of the adaptive steps (docs/model.md §8.6), in
         [0, 0.1]; 0 for fixed steps dt. Default TOL_DEFAULT.
@@ -110,7 +117,8 @@ class Params:
         Default LAG_TOL_DEFAULT.
     save_every : int
         Records are saved every save_every * dt of time (every save_every
-        steps when tol = 0), >= 1. Default 20.
+        steps when tol = 0), >= 1. Default SAVE_EVERY_DEFAULT = 10 (with dt
+        = DT_DEFAULT, a record every 0.02 tau0).
     base : str
         "free" (swimming cell with head) or "clamped" (tethered filament, no
         head). Default "free".
@@ -118,7 +126,8 @@ class Params:
         "nonlocal" (slender-body operator K and head disturbance H) or "local"
         (resistive force theory only). Default "nonlocal".
     scheme : str
-        Time-stepping scheme, a name registered in sperm.steppers. Default "sbdf2".
+        Time-stepping scheme, a name registered in sperm.steppers ("sbdf1",
+        "sbdf2", "sbdf3"). Default SCHEME_DEFAULT = "sbdf3".
     seed : int
         Seed of the initial random perturbation, >= 0. Default 0.
     perturbation : float
@@ -158,14 +167,14 @@ class Params:
     head_semi_axes: tuple[float, float, float] = HEAD_SEMI_AXES_DEFAULT
     Nf: int = 101
     Nh: int = 320
-    dt: float = 1e-3
+    dt: float = DT_DEFAULT
     tol: float = TOL_DEFAULT
     lag_interval: float = LAG_INTERVAL_DEFAULT
     lag_tol: float = LAG_TOL_DEFAULT
-    save_every: int = 20
+    save_every: int = SAVE_EVERY_DEFAULT
     base: str = "free"
     hydrodynamics: str = "nonlocal"
-    scheme: str = "sbdf2"
+    scheme: str = SCHEME_DEFAULT
     seed: int = 0
     perturbation: float = 1e-3
     mu_a_rate: float = 0.0

@@ -9,8 +9,9 @@ where ydot^{n+1} is given by the problem's ``rate(y_star, y_expl, h, lag)``:
 the problem's stiff linear part is evaluated on the new state
 y_expl + h ydot (y_expl = sum_j alpha_j y^{n-j}, h = gamma h_n), everything
 else on the extrapolated state y_star = sum_j e_j y^{n-j}, and the lagged
-quantities (the swimmer's disturbance velocity u^d) are extrapolated with the
-same weights e_j from their values after the previous steps. The rate returns
+quantities (the swimmer's disturbance velocity u^d) are extrapolated from their
+values after the previous steps, through the last ``lag_order`` of them (SBDF2:
+the same weights e_j; SBDF3: linearly). The rate returns
 the lagged quantity of the new step with ydot. This is SBDF-k (semi-implicit
 BDF; Ascher, Ruuth & Wetton 1995) in its variable-step form (Wang & Ruuth
 2008): BDF-k for the implicit part, k-th order extrapolation for the explicit
@@ -29,8 +30,9 @@ PI controller (Gustafsson 1991; Hairer & Wanner, section IV.2)
 
     h_new = h 0.9 err^(-0.7/(k+1)) err_prev^(0.4/(k+1)),                      (8.3)
 
-clipped to [0.2 h, 2 h] (within the zero-stability bound omega < 1 + sqrt 2 of
-variable-step BDF2) and to h after a rejection; a rejected step is retried
+clipped to [0.2 h, omega_max h] (omega_max = the scheme's ``max_ratio``: 2 for
+SBDF2, within its zero-stability bound omega < 1 + sqrt 2; 1.5 for SBDF3,
+within its bound (1 + sqrt 5)/2 at constant ratios) and to h after a rejection; a rejected step is retried
 with h 0.9 err^(-1/(k+1)) (at most 0.9 h, at least 0.2 h). The PI term damps
 the accept/reject cycles where the step is limited by the stability of the
 explicit parts rather than by accuracy.
@@ -38,21 +40,22 @@ explicit parts rather than by accuracy.
 Multirate lag (docs/model.md §8.7): with ``lag_interval`` > 0 the lagged
 quantity is not evaluated after every step but only when its newest evaluation
 is ``lag_interval`` old or more; in between, every step uses its extrapolation
-in time of degree k - 1 through the last k evaluations (SBDF2: linear),
+in time of degree m - 1 through the last m evaluations, m = the scheme's
+``lag_order`` (linear, m = 2, for SBDF2 and SBDF3),
 
-    lag(t) = sum_i l_i(t) lag(t_i),   t_i the times of the last k evaluations,   (8.4)
+    lag(t) = sum_i l_i(t) lag(t_i),   t_i the times of the last m evaluations,   (8.4)
 
 and the level keeps that value. The lag loop then runs on the coarse times t_i
-with the gains of 8.2, and the lag adds an O(lag_interval^k) error.
+with the gains of 8.2, and the lag adds an O(lag_interval^m) error.
 
 Adaptive lag intervals (``lag_tol`` > 0, docs/model.md §8.7): every evaluation
 measures the error of the extrapolation it replaces, e = the problem's
 ``lag_error_norm(lag_new, lag_extrapolated)`` (relative), and sets the interval
 to the next one from the interval H just taken,
 
-    H_next = min(lag_interval, H min(2, max(0.5, 0.9 (lag_tol / e)^(1/k)))),    (8.5)
+    H_next = min(lag_interval, H min(2, max(0.5, 0.9 (lag_tol / e)^(1/m)))),    (8.5)
 
-the error of Eq. (8.4) being O(H^k); ``lag_interval`` is then the largest
+the error of Eq. (8.4) being O(H^m); ``lag_interval`` is then the largest
 interval. The lag is evaluated after every step until the first estimate, so the
 intervals start at the step size and grow from there.
 
@@ -73,7 +76,7 @@ from numba import njit
 from sperm.params import ParameterError
 
 __all__ = [
-    "SBDF1", "SBDF2", "SCHEMES", "Problem", "Scheme", "StepSizeError", "Stepper",
+    "SBDF1", "SBDF2", "SBDF3", "SCHEMES", "Problem", "Scheme", "StepSizeError", "Stepper",
     "get_scheme", "register",
 ]
 
@@ -114,11 +117,21 @@ class Scheme(ABC):
     gamma, extrap), where ``ratios`` holds omega_j = h_{n-j}/h_{n-j-1} for the
     available past steps (newest first; empty for the first step), so that
     len(ratios) + 1 past levels exist; a scheme uses at most ``steps`` of them.
+    ``lag_order`` (default ``order``) is the number of past values the lagged
+    quantity is extrapolated through (Eqs. (8.1), (8.4)); ``max_ratio`` bounds the
+    controller's growth h_new / h (8.3).
     """
 
     name: str = ""
     order: int = 0
     steps: int = 1
+    lag_order: int = 0
+    max_ratio: float = GROW_MAX
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if not cls.lag_order:
+            cls.lag_order = cls.order
 
     @abstractmethod
     def coefficients(self, ratios: Sequence[float]) -> tuple[tuple[float, ...], float,
@@ -182,6 +195,56 @@ class SBDF2(Scheme):
         w = float(ratios[0])
         d = 1.0 + 2.0 * w
         return ((1.0 + w) ** 2 / d, -(w * w) / d), (1.0 + w) / d, (1.0 + w, -w)
+
+
+@register
+class SBDF3(Scheme):
+    """Variable-step SBDF3: BDF3 for the implicit part, quadratic extrapolation for the
+    explicit part, the lagged quantity extrapolated linearly (lag_order 2).
+
+    With t_{n+1}, t_n, t_{n-1}, t_{n-2} and l_j the Lagrange basis through them,
+    p'(t_{n+1}) = ydot for the interpolant p gives
+
+        y^{n+1} = -sum_{j>=1} (l_j'/l_0') y^{n+1-j} + (1/l_0') ydot,
+
+    i.e. alpha_j = -l_j'(t_{n+1})/l_0'(t_{n+1}), gamma h_n = 1/l_0'(t_{n+1}); at
+    equal steps (18 y^n - 9 y^{n-1} + 2 y^{n-2})/11 + (6/11) h ydot, extrapolation
+    3 y^n - 3 y^{n-1} + y^{n-2}. Order 3 in the state's own dynamics. The first two
+    steps are SBDF1 and SBDF2. Zero-stable at constant step ratios omega < (1 +
+    sqrt 5)/2 (the spurious roots of z^3 = sum_j alpha_j z^{2-j} reach |z| = 1
+    there; 0.88 at omega = 1.5): the controller's growth is capped at
+    max_ratio = 1.5.
+
+    The lag: a lagged algebraic loop of gain g (the swimmer's u^d, gains in [0,
+    0.75], docs/model.md §8.7) extrapolated quadratically propagates its error by
+    z^3 = g (3 z^2 - 3 z + 1), unstable beyond g = 0.49 (measured: a blow-up at
+    t = 0.71); extrapolated linearly, as SBDF2 does, by z^2 - 2 g z + g = 0, stable
+    for g < 1. The lag's extrapolation error is then O(h^2) per evaluation (or
+    O(H^2) of the multirate lag, controlled by lag_tol), so the run as a whole is
+    of order 2 in the lag and 3 in the rest (docs/model.md §8.7, seventh pass).
+    """
+
+    name = "sbdf3"
+    order = 3
+    steps = 3
+    lag_order = 2
+    max_ratio = 1.5
+
+    def coefficients(self, ratios):
+        if len(ratios) < 2:
+            return SBDF2().coefficients(ratios)
+        # the levels' times in units of h_n: t_{n+1} = 1, t_n = 0, -a, -a - b
+        a = 1.0 / float(ratios[0])
+        b = a / float(ratios[1])
+        ab, a1, ab1 = a + b, 1.0 + a, 1.0 + a + b
+        # l_j'(t_{n+1}) of the Lagrange basis through the four times
+        d0 = 1.0 + 1.0 / a1 + 1.0 / ab1
+        d1 = -a1 * ab1 / (a * ab)
+        d2 = ab1 / (a * b * a1)
+        d3 = -a1 / (ab1 * ab * b)
+        alpha = (-d1 / d0, -d2 / d0, -d3 / d0)
+        extrap = (a1 * ab1 / (a * ab), -ab1 / (a * b), a1 / (ab * b))
+        return alpha, 1.0 / d0, extrap
 
 
 @njit(cache=True)
@@ -251,7 +314,7 @@ class Stepper:
         (default) evaluates it after every step (Eq. (8.1)).
     lag_points : the last evaluations of the lagged quantity as (age, value)
         pairs, newest first, the age counted back from the newest level (at most
-        ``scheme.order`` are kept); default: the newest level's lag, age 0.
+        ``scheme.lag_order`` are kept); default: the newest level's lag, age 0.
         Only used with lag_interval > 0.
     lag_tol : with lag_interval > 0, the tolerance of the adaptive lag intervals
         (Eq. (8.5); the problem's lag_error_norm divides by it): lag_interval is then
@@ -303,7 +366,7 @@ class Stepper:
             lag_points = [(0.0, self.history[-1][1])]
         #: (age, value) of the last evaluations of the lag, newest first (Eq. (8.4))
         self.lag_points = [(float(a), np.array(v, dtype=np.float64, order="C"))
-                           for a, v in lag_points][: scheme.order]
+                           for a, v in lag_points][: scheme.lag_order]
         #: how many times the problem's lag was evaluated
         self.n_lag_evaluations = 0
 
@@ -340,8 +403,14 @@ class Stepper:
             ages = [-(a + h) for a, _ in self.lag_points]
             lag = _combine(tuple(_extrapolation_weights(ages, 0.0)),
                            tuple(v for _, v in self.lag_points))
-        else:
+        elif len(extrap) <= self.scheme.lag_order:
             lag = _combine(tuple(extrap), tuple(lag for _, lag in past[: len(extrap)]))
+        else:  # the lag through fewer levels than the state (SBDF3: linear)
+            times = [0.0]
+            for size in sizes[1 : self.scheme.lag_order]:
+                times.append(times[-1] - size)
+            lag = _combine(tuple(_extrapolation_weights(times, h)),
+                           tuple(lag for _, lag in past[: self.scheme.lag_order]))
         hg = gamma * h
         if self.prepare is not None:
             self.prepare(h)
@@ -353,7 +422,7 @@ class Stepper:
         if self.lag_interval == 0.0:
             return True
         points = self.lag_points
-        return len(points) < self.scheme.order or points[0][0] + h >= self.lag_next
+        return len(points) < self.scheme.lag_order or points[0][0] + h >= self.lag_next
 
     def _accept(self, h: float, y_new: np.ndarray, lags) -> None:
         lag_new, lag_used = lags
@@ -363,9 +432,9 @@ class Stepper:
             if self.lag_interval > 0.0:
                 lag_new = np.require(lag_new, np.float64, "C")
                 older = [(a + h, v) for a, v in self.lag_points]
-                if self.lag_tol > 0.0 and len(older) == self.scheme.order:
+                if self.lag_tol > 0.0 and len(older) == self.scheme.lag_order:
                     self._next_lag_interval(older[0][0], lag_new, lag_used)
-                self.lag_points = [(0.0, lag_new), *older][: self.scheme.order]
+                self.lag_points = [(0.0, lag_new), *older][: self.scheme.lag_order]
         else:
             lag_new = lag_used
             self.lag_points = [(a + h, v) for a, v in self.lag_points]
@@ -378,9 +447,9 @@ class Stepper:
     def _next_lag_interval(self, interval: float, lag_new: np.ndarray,
                            lag_extrapolated: np.ndarray) -> None:
         """Eq. (8.5): the interval to the next evaluation of the lag from the error of
-        the extrapolation through ``scheme.order`` evaluations over ``interval``."""
+        the extrapolation through ``scheme.lag_order`` evaluations over ``interval``."""
         e = self.problem.lag_error_norm(lag_new, lag_extrapolated) / self.lag_tol
-        factor = SAFETY * max(e, 1e-10) ** (-1.0 / self.scheme.order)
+        factor = SAFETY * max(e, 1e-10) ** (-1.0 / self.scheme.lag_order)
         factor = min(LAG_GROW_MAX, max(LAG_SHRINK_MIN, factor))
         self.lag_next = min(self.lag_interval, interval * factor)
 
@@ -431,7 +500,7 @@ class Stepper:
                     e = max(err, 1e-10)
                     factor = SAFETY * e ** (-0.7 / k) * max(self.last_error, 1e-10) ** (0.4 / k)
                     self.last_error = e
-                factor = min(1.0 if rejected else GROW_MAX, max(SHRINK_MIN, factor))
+                factor = min(1.0 if rejected else self.scheme.max_ratio, max(SHRINK_MIN, factor))
                 candidate = h * factor
                 # a step shortened to land on h_max says little about the next one
                 self.next_step = min(self.dt, max(candidate, proposal) if clipped else candidate)

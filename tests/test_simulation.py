@@ -22,11 +22,14 @@ def _phi_at(p: Params, t_end: float) -> np.ndarray:
 
 @pytest.mark.parametrize(("hydrodynamics", "scheme", "order", "lag_steps"),
                          [("nonlocal", "sbdf2", 2, 0), ("nonlocal", "sbdf2", 2, 4),
-                          ("nonlocal", "sbdf1", 1, 0), ("local", "sbdf2", 2, 0)])
+                          ("nonlocal", "sbdf1", 1, 0), ("local", "sbdf2", 2, 0),
+                          ("nonlocal", "sbdf3", 2, 0), ("nonlocal", "sbdf3", 2, 4)])
 def test_time_convergence_of_the_nonlinear_run(hydrodynamics, scheme, order, lag_steps):
     """phi(t = 0.4) for dt, dt/2, dt/4: successive differences fall by 2^order; with
     the multirate lag (docs/model.md §8.7) evaluated every lag_steps steps too (fixed
-    intervals, lag_tol = 0, so that the lag's interval scales with dt)."""
+    intervals, lag_tol = 0, so that the lag's interval scales with dt). SBDF3 is of
+    order 2 here: its lag is extrapolated linearly and, at fixed steps, its SBDF1 start
+    step is as long as the others (docs/model.md §8.2)."""
     p = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, perturbation=0.2, hydrodynamics=hydrodynamics,
                scheme=scheme, save_every=25, tol=0.0, lag_tol=0.0)
     phis = [_phi_at(p.replace(dt=dt, lag_interval=lag_steps * dt), 0.4)
@@ -164,8 +167,9 @@ def test_multirate_lag_keeps_the_beat(beating_free_run):
 def test_the_default_steps_match_a_tenfold_tighter_tolerance(beating_free_run):
     """Issue 13's accuracy target on the coarse beat of tests/conftest.py: period,
     amplitude and speed at the default tolerance and lag (tol = 4e-4, lag_tol = 0.2)
-    within 0.5 % of a run with tol / 10, over t = 6..14 (measured: -0.0015 %, -0.009 %,
-    +0.096 %; at the defaults: test_the_defaults_match_a_tenfold_tighter_tolerance)."""
+    within 0.5 % of a run with tol / 10, over t = 6..14 (measured with SBDF3 at dt =
+    2e-3: -0.012 %, +0.003 %, -0.085 %; at the defaults:
+    test_the_defaults_match_a_tenfold_tighter_tolerance)."""
     import xarray as xr
 
     from sperm.analysis import analyze
@@ -184,8 +188,9 @@ def test_the_defaults_match_a_tenfold_tighter_tolerance():
     """Issue 13's accuracy target at the defaults (Nf = 101, Nh = 320, tol = 4e-4, the
     adaptive lag), Sp = 4, mu_a = 5820 started from its state at t = 8 for 12 tau0 and
     analysed over the last 9: period, amplitude and speed within 0.5 % of tol / 10
-    (measured -0.065 %, -0.148 %, -0.161 %; docs/model.md §8.7), and the energy budget
-    closed to 1 % over whole beats (0.31 %). About 30 s."""
+    (measured with SBDF3, dt = 2e-3: -0.085 %, -0.169 %, -0.282 %; docs/model.md §8.7,
+    seventh pass), and the energy budget closed to 1 % over whole beats (0.27 %). About
+    20 s."""
     from sperm.analysis import analyze
 
     start = Simulation(Params(Sp=4, mu_a=5820), progress=False)
@@ -203,7 +208,7 @@ def test_the_defaults_match_a_tenfold_tighter_tolerance():
 
 
 def test_records_follow_the_contract_and_the_file_matches_memory(tmp_path):
-    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=10)
+    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, dt=2e-3, save_every=5)
     mem = sperm.simulate(p, 0.05, progress=False)
     check_run(mem)
     assert mem.sizes["time"] == 6
@@ -288,7 +293,7 @@ def test_adaptive_run_lands_on_the_save_times():
     sim = Simulation(p, progress=False)
     ds = sim.run(0.2)
     interval = p.save_every * p.dt
-    np.testing.assert_array_equal(ds.time.values, np.arange(41) * interval)
+    np.testing.assert_array_equal(ds.time.values, np.arange(round(0.2 / interval) + 1) * interval)
     assert sim.step_count > 0.2 / p.dt  # the start is taken in small steps
     assert sim.stepper.next_step <= p.dt
 

@@ -47,11 +47,92 @@ def _riccati_error(name: str, dt: float, t_end: float = 2.0) -> float:
 
 @pytest.mark.parametrize("name", sorted(SCHEMES))
 def test_every_scheme_has_its_order(name):
+    """With the lagged loop: the order of the lag's extrapolation through lag_order
+    levels, min(order, lag_order) (SBDF3 extrapolates the lag linearly: 2)."""
     dts = np.array([0.02, 0.01, 0.005, 0.0025])
     errors = np.array([_riccati_error(name, dt) for dt in dts])
     slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
+    scheme = get_scheme(name)
+    order = min(scheme.order, scheme.lag_order)
+    assert order - 0.15 < slope < order + 0.3, (name, slope, errors)
+
+
+class _RiccatiSplit:
+    """y' = -y^2 split as implicit -lam y + explicit (lam y - y^2), no lagged loop."""
+
+    lam = 20.0
+
+    def rate(self, y_star, y_expl, h, lag):
+        return (-self.lam * y_expl + self.lam * y_star - y_star**2) / (1.0 + h * self.lam), lag
+
+
+def _split_error(name: str, steps: np.ndarray, t_end: float = 2.0) -> float:
+    """From the exact solution at the scheme's past levels (before t = 0, spaced as the
+    first steps), so that the lower-order start steps do not enter."""
+    scheme = get_scheme(name)
+    past = steps[: scheme.steps][::-1]
+    t = -np.concatenate([np.cumsum(past[::-1])[::-1], [0.0]])
+    history = [(np.array([1.0 / (1.0 + tk)]), np.zeros(1)) for tk in t]
+    stepper = Stepper(scheme, _RiccatiSplit(), steps.max(), history, step_sizes=list(past))
+    for h in steps:
+        stepper.step(h)
+    return abs(stepper.y[0] - 1.0 / (1.0 + t_end))
+
+
+@pytest.mark.parametrize("name", sorted(SCHEMES))
+@pytest.mark.parametrize("variable", [False, True])
+def test_without_a_lag_every_scheme_has_its_full_order(name, variable):
+    """The state's own dynamics at the scheme's order (SBDF3: 3), at fixed steps and at
+    steps varying smoothly, h_max / h_min = 4 with ratios within max_ratio. (From rest
+    a k-step scheme starts with SBDF1: at fixed steps its O(h^2) local error limits
+    SBDF3 to order 2; the adaptive runs take their first steps at dt min(0.1, tol^1/2).)"""
+    counts = np.array([100, 200, 400, 800])
+    errors = []
+    for n in counts:
+        weights = 1.0 + 0.6 * np.sin(6.0 * np.pi * np.arange(n) / n) * variable
+        steps = 2.0 * weights / np.sum(weights)
+        assert np.max(steps[1:] / steps[:-1]) < get_scheme(name).max_ratio
+        errors.append(_split_error(name, steps))
+    slope = np.polyfit(np.log(1.0 / counts), np.log(errors), 1)[0]
     order = get_scheme(name).order
     assert order - 0.15 < slope < order + 0.3, (name, slope, errors)
+
+
+def test_sbdf3_coefficients_are_exact_for_cubics_at_any_step_ratios(rng):
+    """BDF3 is p(t_{n+1}) = sum_j alpha_j p(t_{n+1-j}) + gamma h_n p'(t_{n+1}) for every
+    cubic p, its extrapolation exact for every quadratic, at any step ratios."""
+    scheme = get_scheme("sbdf3")
+    for w1, w0 in rng.uniform(0.2, 1.5, size=(20, 2)):
+        alpha, gamma, extrap = scheme.coefficients((w1, w0))
+        h = 0.3
+        t = np.array([0.0, -h / w1, -h / w1 - h / (w1 * w0)])  # t_n, t_{n-1}, t_{n-2}
+        for degree in range(4):
+            p = np.polynomial.Polynomial(rng.normal(size=degree + 1))
+            assert sum(a * p(tj) for a, tj in zip(alpha, t, strict=True)) \
+                + gamma * h * p.deriv()(h) == pytest.approx(p(h), rel=1e-11, abs=1e-11)
+            if degree <= 2:
+                assert sum(e * p(tj) for e, tj in zip(extrap, t, strict=True)) \
+                    == pytest.approx(p(h), rel=1e-11, abs=1e-11)
+
+
+def test_sbdf3_coefficients_at_equal_steps_and_its_zero_stability_bound():
+    """BDF3 at equal steps, (18 y^n - 9 y^{n-1} + 2 y^{n-2})/11 + 6/11 h ydot with the
+    extrapolation 3 y^n - 3 y^{n-1} + y^{n-2}; at constant ratios omega the spurious
+    roots of z^3 = sum_j alpha_j z^{2-j} stay inside the unit circle up to (1 + sqrt 5)/2
+    and leave it beyond, so the controller's max_ratio = 1.5 keeps the steps stable."""
+    scheme = get_scheme("sbdf3")
+    alpha, gamma, extrap = scheme.coefficients((1.0, 1.0))
+    np.testing.assert_allclose(alpha, (18 / 11, -9 / 11, 2 / 11), rtol=1e-14)
+    assert gamma == pytest.approx(6 / 11, rel=1e-14)
+    np.testing.assert_allclose(extrap, (3.0, -3.0, 1.0), rtol=1e-14)
+
+    def spurious(omega):
+        a = scheme.coefficients((omega, omega))[0]
+        return np.sort(np.abs(np.roots([1.0, -a[0], -a[1], -a[2]])))[:2].max()
+
+    golden = (1.0 + np.sqrt(5.0)) / 2.0
+    assert spurious(scheme.max_ratio) < 0.9
+    assert spurious(golden - 1e-3) < 1.0 < spurious(golden + 1e-2)
 
 
 def _riccati_multirate(lag_interval: float, dt: float = 1e-3, t_end: float = 2.0):
@@ -148,24 +229,28 @@ class _Decay:
         return float(np.max(np.abs(est)))
 
 
-@pytest.mark.parametrize("ratios", [(1.0, 1.0), (1.7, 0.6), (0.5, 1.3)])
-def test_milne_estimate_is_the_local_error_of_bdf2(ratios):
+@pytest.mark.parametrize(("name", "ratios"),
+                         [("sbdf2", (1.0, 1.0)), ("sbdf2", (1.7, 0.6)), ("sbdf2", (0.5, 1.3)),
+                          ("sbdf3", (1.0, 1.0, 1.0)), ("sbdf3", (1.4, 0.6, 1.2)),
+                          ("sbdf3", (0.5, 1.3, 0.8))])
+def test_milne_estimate_is_the_local_error_of_bdf(name, ratios):
     """Eq. (8.2) against the true local error: from exact past values y = e^-t, one step.
 
     The estimate r/(1 + r) (y_new - y_pred) must equal y_new - e^-t_new to leading
-    order in h for any step ratios (here within 3 % at h = 0.01).
+    order in h for any step ratios (here within 3 % at h = 0.01), for BDF2 and BDF3.
     """
     h = 0.01
-    w1, w0 = ratios  # h_n / h_{n-1}, h_{n-1} / h_{n-2}
-    h1 = h / w1
-    h2 = h1 / w0
-    t = np.array([0.0, h2, h2 + h1])
+    sizes = [h]
+    for w in ratios:  # h_n / h_{n-1}, h_{n-1} / h_{n-2}, ...
+        sizes.append(sizes[-1] / w)
+    past = sizes[1:][::-1]  # oldest first
+    t = np.concatenate([[0.0], np.cumsum(past)])
     history = [(np.exp(-tk) * np.ones(1), np.zeros(1)) for tk in t]
-    stepper = Stepper(get_scheme("sbdf2"), _Decay(), 1.0, history, step_sizes=[h2, h1])
+    stepper = Stepper(get_scheme(name), _Decay(), 1.0, history, step_sizes=past)
     y_new, _, gamma, order = stepper._attempt(h)
     est = stepper.local_error(y_new, h, gamma, order)
     true = y_new - np.exp(-(t[-1] + h))
-    assert order == 2
+    assert order == get_scheme(name).order
     assert abs(est[0] / true[0] - 1.0) < 0.03, (est, true)
 
 

@@ -18,6 +18,8 @@ import math
 import time
 from pathlib import Path
 
+from sperm.params import DT_DEFAULT
+
 #: the paper's flow-field parameters (section "Flow fields")
 DEMO_SP = 5.0
 DEMO_MU_A = 8000.0
@@ -38,10 +40,10 @@ def add_parser(subparsers) -> None:
                         "period 3.8 after the transient)")
     p.add_argument("--nf", type=int, default=61, help="flagellum grid points (default 61)")
     p.add_argument("--nh", type=int, default=80, help="head boundary elements (default 80)")
-    p.add_argument("--dt", type=float, default=1e-3,
-                   help="largest time step of the adaptive steps, tau0 (default 1e-3)")
-    p.add_argument("--save-every", type=int, default=100,
-                   help="a record every save_every * dt (default 100: every 0.1 tau0, about "
+    p.add_argument("--dt", type=float, default=DT_DEFAULT,
+                   help=f"largest time step of the adaptive steps, tau0 (default {DT_DEFAULT:g})")
+    p.add_argument("--save-every", type=int, default=50,
+                   help="a record every save_every * dt (default 50: every 0.1 tau0, about "
                         "38 frames per beat)")
     p.add_argument("--resolution", type=int, default=100,
                    help="grid points along each axis of the flow maps (default 100)")
