@@ -236,6 +236,30 @@ def test_wave_amplitude_is_the_half_width_of_the_envelope_at_its_widest():
         wave_amplitude(t, x[:, :, 0], edges, np.array([-1.0, 0.0]))
 
 
+def test_ranges_between_coarse_records_are_refined_to_the_extremes():
+    """A head path y = Y sin(w t) and a head angle theta = Th sin(w t + 1), sampled 15
+    times a beat with the samples off the extremes (docs/model.md §10.4): the amplitude
+    A = 2 Y and the turn 2 Th within 1e-3, where the extreme samples miss them by 0.7 %
+    and 1.1 % here. The wave amplitude likewise, on a standing wave."""
+    w, Y, Th = 2 * np.pi / PERIOD, 0.02, 0.3
+    dt = PERIOD / 15
+    t = np.arange(0.0, 6 * PERIOD + dt / 2, dt) + 0.37 * dt
+    xy = np.stack([-SPEED * t, Y * np.sin(w * t)], axis=1)
+    theta = Th * np.sin(w * t + 1.0)
+    edges = t[0] + PERIOD * np.arange(1, 6)
+    hp = head_path(t, xy, edges, head_angle=theta)
+    assert hp.amplitude == pytest.approx(2 * Y, rel=1e-3)
+    assert hp.head_rotation == pytest.approx(2 * Th, rel=1e-3)
+    inside = (t > edges[0]) & (t < edges[1])
+    assert np.ptp(xy[inside, 1]) < 2 * Y * (1 - 5e-3)  # what the extreme samples give
+    assert np.ptp(theta[inside]) < 2 * Th * (1 - 5e-3)
+    s = np.linspace(0.0, 1.0, 51)
+    x = np.zeros((t.size, s.size, 3))
+    x[:, :, 0] = s[None, :] - SPEED * t[:, None]
+    x[:, :, 1] = 0.07 * np.sin(np.pi * s)[None, :] * np.sin(w * t[:, None])
+    assert wave_amplitude(t, x, edges, np.array([-1.0, 0.0])) == pytest.approx(0.07, rel=1e-3)
+
+
 # -- wave direction ------------------------------------------------------------------------
 
 

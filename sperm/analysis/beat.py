@@ -109,6 +109,38 @@ def _window_samples(t: np.ndarray, y: np.ndarray, t0: float, t1: float):
     return tt, yy
 
 
+def _sampled_range(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """max - min over time (axis 0) of sampled y, each extreme refined by the vertex of
+    the parabola through its sample and the two neighbours (docs/model.md §10.4).
+
+    The largest sample of a smooth y falls short of its maximum by y'' dt^2 / 8 at
+    worst (a sinusoid sampled n times a period: a (pi / n)^2 / 2 of its amplitude a,
+    2.2 % at n = 15); the parabola's vertex leaves O(dt^3). An extreme at the first or
+    last sample is kept as sampled.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    flat = np.asarray(y, dtype=np.float64).reshape(t.size, -1)
+    cols = np.arange(flat.shape[1])
+    out = []
+    for sign in (1.0, -1.0):
+        v = sign * flat
+        i = np.argmax(v, axis=0)
+        best = v[i, cols]
+        inner = (i > 0) & (i < t.size - 1)
+        if np.any(inner):
+            j, c = i[inner], cols[inner]
+            h1, h2 = t[j] - t[j - 1], t[j + 1] - t[j]
+            d1 = (v[j, c] - v[j - 1, c]) / h1
+            d2 = (v[j + 1, c] - v[j, c]) / h2
+            curv = (d2 - d1) / (h1 + h2)  # p(t) = v_j + slope (t - t_j) + curv (t - t_j)^2
+            slope = (d1 * h2 + d2 * h1) / (h1 + h2)
+            vertex = np.where(curv < 0.0, v[j, c] - slope**2 / (4.0 * np.minimum(curv, -1e-300)),
+                              v[j, c])
+            best[inner] = vertex
+        out.append(sign * best)
+    return (out[0] - out[1]).reshape(np.shape(y)[1:])
+
+
 def _interp(t: np.ndarray, y: np.ndarray, ti: float) -> np.ndarray:
     """y (time first, trailing components) linearly interpolated at time ti."""
     flat = y.reshape(t.size, -1)
@@ -250,11 +282,10 @@ def head_path(t, xy, beat_edges, head_angle=None, tethered: bool = False) -> Hea
         # across its local direction; the global frame for a cell that does not swim
         length = float(np.linalg.norm(d))
         normal = np.array([-d[1], d[0]]) / length if swims and length > 0 else e_perp
-        p = _window_samples(t, xy, a, b)[1] @ normal
-        ranges.append(float(p.max() - p.min()))
+        tt, seg = _window_samples(t, xy, a, b)
+        ranges.append(float(_sampled_range(tt, seg @ normal)))
         if angle is not None:
-            theta = _window_samples(t, angle, a, b)[1]
-            turns.append(float(theta.max() - theta.min()))
+            turns.append(float(_sampled_range(*_window_samples(t, angle, a, b))))
     rotation = float(np.mean(turns)) if turns else math.nan
     concavity = stderr = math.nan
     if swims:
@@ -324,8 +355,7 @@ def wave_amplitude(t, x, beat_edges, e_par) -> float:
     y = x[:, :, :2] @ e_perp
     halves = []
     for a, b in itertools.pairwise(edges):
-        yy = _window_samples(t, y, a, b)[1]
-        halves.append(float(np.max(yy.max(axis=0) - yy.min(axis=0))) / 2)
+        halves.append(float(np.max(_sampled_range(*_window_samples(t, y, a, b)))) / 2)
     return float(np.mean(halves))
 
 
