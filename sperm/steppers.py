@@ -32,8 +32,9 @@ PI controller (Gustafsson 1991; Hairer & Wanner, section IV.2)
 
 clipped to [0.2 h, omega_max h] (omega_max = the scheme's ``max_ratio``: 2 for
 SBDF2, within its zero-stability bound omega < 1 + sqrt 2; 1.5 for SBDF3,
-within its bound (1 + sqrt 5)/2 at constant ratios) and to h after a rejection; a rejected step is retried
-with h 0.9 err^(-1/(k+1)) (at most 0.9 h, at least 0.2 h). The PI term damps
+within its bound (1 + sqrt 5)/2 at constant ratios) and to h after a
+rejection; a rejected step is retried with h 0.9 err^(-1/(k+1)) (at most 0.9 h,
+at least 0.2 h). The PI term damps
 the accept/reject cycles where the step is limited by the stability of the
 explicit parts rather than by accuracy.
 

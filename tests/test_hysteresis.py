@@ -183,7 +183,8 @@ def test_the_drift_sees_a_beat_that_has_not_settled(beating_free_run):
     ds = xr.load_dataset(beating_free_run)
     early = analyze(ds, transient=2.0)
     late = analyze(ds, transient=8.0)
-    assert early["n_beats"] >= 4 and late["n_beats"] >= 4
+    assert early["n_beats"] >= 4
+    assert late["n_beats"] >= 4
     drift_early = amplitude_drift(ds, early["t_start"], early["t_end"])
     drift_late = amplitude_drift(ds, late["t_start"], late["t_end"])
     assert drift_early < 0.0

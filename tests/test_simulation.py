@@ -250,7 +250,8 @@ def test_border_lag_keeps_the_beat(beating_free_run, monkeypatch):
     assert probe.stepper.lag.shape == (probe.swimmer.border_lag_rows, 3)
     monkeypatch.setattr(simulation, "BORDER_LAG", False)
     sim = Simulation(Params(**BEATING_FREE), progress=False)
-    assert not sim.swimmer.border_lag and sim.stepper.lag.shape == (BEATING_FREE["Nf"], 3)
+    assert not sim.swimmer.border_lag
+    assert sim.stepper.lag.shape == (BEATING_FREE["Nf"], 3)
     every_step = analyze(sim.run(14.0), transient=6.0)
     assert every_step["n_beats"] >= 2
     for key in ("period", "amplitude", "speed"):
@@ -282,7 +283,8 @@ def test_a_checkpoint_without_border_sums_continues_as_it_was_computed(monkeypat
     assert lagged.swimmer.border_lag
     every = Simulation.from_checkpoint(p.replace(lag_interval=0.0), lagged.checkpoint(),
                                        progress=False)
-    assert not every.swimmer.border_lag and every.stepper.lag.shape == (21, 3)
+    assert not every.swimmer.border_lag
+    assert every.stepper.lag.shape == (21, 3)
     every.run(0.06)
     assert np.all(np.isfinite(every.stepper.y))
 

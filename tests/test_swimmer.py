@@ -189,7 +189,8 @@ def test_adaptive_lag_intervals_follow_their_tolerance():
     runs = [_riccati_adaptive_lag(tol) for tol in tols]
     errors = np.array([e for e, _, _ in runs])
     counts = np.array([n for _, n, _ in runs])
-    assert np.all(np.diff(errors) < 0) and np.all(np.diff(counts) > 0), (errors, counts)
+    assert np.all(np.diff(errors) < 0), errors
+    assert np.all(np.diff(counts) > 0), counts
     slope = np.polyfit(np.log(tols), np.log(errors), 1)[0]
     assert 0.7 < slope < 1.2, (slope, errors)
     growth = np.polyfit(np.log(tols), np.log(counts), 1)[0]
@@ -724,7 +725,8 @@ def test_band_solve_is_lapacks_dgbtrs(rng):
     rand = np.zeros((2 * kl + ku + 1, 60))
     rand[kl:] = rng.normal(size=(kl + ku + 1, 60))  # a banded matrix in dgbtrf storage
     lu_r, piv_r, info = lapack.dgbtrf(rand, kl, ku)
-    assert info == 0 and np.any(piv_r != np.arange(60))
+    assert info == 0
+    assert np.any(piv_r != np.arange(60))
     for lu, piv, size in ((sys_.lu, sys_.piv, n), (lu_r, piv_r, 60)):
         for m in (1, 4):
             b = rng.normal(size=(size, m))

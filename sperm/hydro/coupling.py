@@ -303,6 +303,7 @@ class HeadCoupling:
             incident = stokeslet_sum(self.collocation, points, fb, parallel=False)
         else:
             incident = np.zeros(self.collocation.shape)
-        u = _slip(float(self.scale), float(sol.v_t0), float(sol.v_n0), sol.omega, self.spin, incident)
+        u = _slip(float(self.scale), float(sol.v_t0), float(sol.v_n0), sol.omega, self.spin,
+                  incident)
         return _matvec(a_inv, u).reshape(-1, 3)
 
