@@ -105,3 +105,17 @@ def test_existing_output_needs_overwrite_and_unwritable_paths_fail(tmp_path, cap
     status, _, err = run_cli(capsys, *argv, "-o", tmp_path / "no" / "dir" / "run.nc")
     assert status == 2
     assert "does not exist" in err
+
+
+def test_help_shows_the_params_defaults(capsys):
+    """`sperm run --help` names each option's default, the one sperm.Params uses."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--help"])
+    assert exit_info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    p = sperm.Params(Sp=4, mu_a=5820)
+    for option, value in (("--dt", f"{p.dt:g}"), ("--tol", f"{p.tol:g}"),
+                          ("--save-every", str(p.save_every)), ("--scheme", p.scheme),
+                          ("--nh", str(p.Nh))):
+        after = text[text.index(f"{option} {option.lstrip('-').upper().replace('-', '_')} "):]
+        assert f"(default {value})" in after[:400], (option, after[:400])

@@ -1,8 +1,8 @@
 """``sperm run``: simulate one swimmer and write its run file as it goes.
 
     sperm run --Sp 4 --mu-a 5820 --t-end 20 -o run.nc [--config run.toml]
-              [--base clamped] [--hydrodynamics local] [--nf 51] [--nh 80] [--dt 1e-3]
-              [--save-every 20] [--seed 0] [--mu 100] ... [--overwrite]
+              [--base clamped] [--hydrodynamics local] [--nf 51] [--nh 80] [--dt 2e-3]
+              [--save-every 10] [--seed 0] [--mu 100] ... [--overwrite]
               [--flush-every 50] [--no-progress]
 
 Values on the command line override those of ``--config`` (a TOML file with a
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import shlex
 import signal
 import sys
@@ -104,7 +105,12 @@ def add_param_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="TOML file with a [params] table (Params.from_toml)")
     parser.add_argument("--head-semi-axes", dest="head_semi_axes", metavar="A1,A2,A3",
                         help="semi-axes of the prolate head (units of L), a1 >= a2 = a3")
+    defaults = {f.name: f.default for f in dataclasses.fields(Params)}
     for flag, field, text in PARAM_OPTIONS + CHOICE_OPTIONS:
+        default = defaults[field]
+        if default is not None and field != "mu_a_t0":  # mu_a_t0 says its own default
+            text = f"{text} (default {default:g})" if isinstance(default, float) else \
+                f"{text} (default {default})"
         parser.add_argument(flag, dest=field, default=None, help=text)
 
 
@@ -223,7 +229,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     p.add_argument("--from", dest="origin", default=None, metavar="FILE[:TIME]",
                    help="start from the record at TIME (default: the last) of a run file, "
-                   "whose parameters are the defaults; the clock continues from TIME")
+                   "whose parameters are then the defaults (in place of those shown below); "
+                   "the clock continues from TIME")
     add_param_options(p)
     add_run_options(p)
     p.set_defaults(func=run)
