@@ -407,11 +407,9 @@ class Stepper:
         elif len(extrap) <= self.scheme.lag_order:
             lag = _combine(tuple(extrap), tuple(lag for _, lag in past[: len(extrap)]))
         else:  # the lag through fewer levels than the state (SBDF3: linear)
-            times = [0.0]
-            for size in sizes[1 : self.scheme.lag_order]:
-                times.append(times[-1] - size)
-            lag = _combine(tuple(_extrapolation_weights(times, h)),
-                           tuple(lag for _, lag in past[: self.scheme.lag_order]))
+            m = self.scheme.lag_order
+            lag = _combine(tuple(_extrapolation_weights(self._past_times(m), h)),
+                           tuple(lag for _, lag in past[:m]))
         hg = gamma * h
         if self.prepare is not None:
             self.prepare(h)
@@ -454,13 +452,18 @@ class Stepper:
         factor = min(LAG_GROW_MAX, max(LAG_SHRINK_MIN, factor))
         self.lag_next = min(self.lag_interval, interval * factor)
 
+    def _past_times(self, levels: int) -> list[float]:
+        """Times of the newest ``levels`` history levels, newest first, from t_n = 0."""
+        times = [0.0]
+        for size in self.step_sizes[::-1][: levels - 1]:
+            times.append(times[-1] - size)
+        return times
+
     def local_error(self, y_new: np.ndarray, h: float, gamma: float, order: int):
         """Milne's estimate (8.2) of the local error of a step to y_new; None without history."""
         if len(self.history) < order + 1:
             return None
-        times = [0.0]
-        for size in self.step_sizes[::-1][:order]:
-            times.append(times[-1] - size)
+        times = self._past_times(order + 1)
         ys = tuple(y for y, _ in self.history[::-1][: order + 1])
         r = gamma * h / (h - times[-1])
         return _milne(y_new, tuple(_extrapolation_weights(times, h)), ys, r / (1.0 + r))

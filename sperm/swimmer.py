@@ -938,7 +938,7 @@ class Swimmer:
         ydot, p_a, p_d, tension, normal_force, phi_dot, v, f, v0 = _rate_core(
             lu, piv, self._l, self._u, B, P, self.free, u_d, y_expl[: self.nf], t, n, x, x0,
             phi_s, active, R, self.w, node_weight, panel_split, self._d1.weights,
-            self._d2.weights, D, self._drag[0], self._drag[1], p.mu, y_expl,
+            self._d2.weights, D, *self._drag, p.mu, y_expl,
             n_plus, n_minus, float(h), p.eta, p.fbar, p.zeta, p.D, *self._diffusion, self.mu_a,
             self.energy_weight)
         sol = Solution(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, tension=tension,

@@ -126,17 +126,15 @@ def _sampled_range(t: np.ndarray, y: np.ndarray) -> np.ndarray:
         v = sign * flat
         i = np.argmax(v, axis=0)
         best = v[i, cols]
-        inner = (i > 0) & (i < t.size - 1)
-        if np.any(inner):
-            j, c = i[inner], cols[inner]
-            h1, h2 = t[j] - t[j - 1], t[j + 1] - t[j]
-            d1 = (v[j, c] - v[j - 1, c]) / h1
-            d2 = (v[j + 1, c] - v[j, c]) / h2
-            curv = (d2 - d1) / (h1 + h2)  # p(t) = v_j + slope (t - t_j) + curv (t - t_j)^2
-            slope = (d1 * h2 + d2 * h1) / (h1 + h2)
-            vertex = np.where(curv < 0.0, v[j, c] - slope**2 / (4.0 * np.minimum(curv, -1e-300)),
-                              v[j, c])
-            best[inner] = vertex
+        c = np.nonzero((i > 0) & (i < t.size - 1))[0]
+        j = i[c]
+        h1, h2 = t[j] - t[j - 1], t[j + 1] - t[j]
+        d1 = (v[j, c] - v[j - 1, c]) / h1
+        d2 = (v[j + 1, c] - v[j, c]) / h2
+        curv = (d2 - d1) / (h1 + h2)  # p(t) = v_j + slope (t - t_j) + curv (t - t_j)^2
+        slope = (d1 * h2 + d2 * h1) / (h1 + h2)
+        peak = curv < 0.0  # a maximum of the parabola (else the sample stands)
+        best[c[peak]] -= slope[peak] ** 2 / (4.0 * curv[peak])
         out.append(sign * best)
     return (out[0] - out[1]).reshape(np.shape(y)[1:])
 

@@ -23,6 +23,8 @@ from sperm.params import DT_DEFAULT
 #: the paper's flow-field parameters (section "Flow fields")
 DEMO_SP = 5.0
 DEMO_MU_A = 8000.0
+#: time between the demo's records (units tau0): the frames of its movie
+DEMO_RECORD_INTERVAL = 0.1
 #: files the demo writes into its output directory
 OUTPUTS = ("run.nc", "instantaneous.png", "vorticity.png", "mean.png", "decay.png",
            "vorticity.mp4", "summary.json")
@@ -42,9 +44,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--nh", type=int, default=80, help="head boundary elements (default 80)")
     p.add_argument("--dt", type=float, default=DT_DEFAULT,
                    help=f"largest time step of the adaptive steps, tau0 (default {DT_DEFAULT:g})")
-    p.add_argument("--save-every", type=int, default=50,
-                   help="a record every save_every * dt (default 50: every 0.1 tau0, about "
-                        "38 frames per beat)")
+    save_every = round(DEMO_RECORD_INTERVAL / DT_DEFAULT)
+    p.add_argument("--save-every", type=int, default=save_every,
+                   help=f"a record every save_every * dt (default {save_every}: every "
+                        f"{DEMO_RECORD_INTERVAL:g} tau0, about 38 frames per beat)")
     p.add_argument("--resolution", type=int, default=100,
                    help="grid points along each axis of the flow maps (default 100)")
     p.add_argument("--average-beats", type=int, default=2,
