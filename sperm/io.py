@@ -13,7 +13,9 @@ the shadow, closes and fsyncs it, keeps a hard link to the published file, and
 through the hard link, becomes the next shadow. At every instant ``run.nc`` is
 a complete netCDF file holding every record of every finished flush (and the
 checkpoint of its last record). A flush costs writing two batches of records,
-whatever the size of the file; nothing is copied, except once when a run is
+whatever the size of the file, and compressing one: a whole chunk is compressed
+once and its bytes written into both files (h5py's direct chunk write); nothing
+is copied, except once when a run is
 resumed, when a reader holds the old file open (HDF5's file lock tells), or on
 a file system without hard links.
 
@@ -86,7 +88,7 @@ __all__ = [
 
 #: netCDF group holding the checkpoint of the last record (xarray ignores groups)
 CHECKPOINT_GROUP = "checkpoint"
-#: zlib level of the time series (1: nearly all of the gain of 9 at a fraction of the cost)
+#: deflate level of the time series (1: nearly all of the gain of 9 at a fraction of the cost)
 COMPLEVEL = 1
 #: static variables the writer needs, in the order written
 STATIC_NAMES = ("s", *(v.name for v in STATIC))
@@ -242,9 +244,10 @@ class RunWriter:
         file raises FileExistsError.
     resume : continue the existing run file at ``path`` (same params and static
         variables) after its last record, instead of creating one.
-    chunk_records : records per chunk along ``time``; default: the number of
-        records of the first flush, so that a flush writes whole chunks (a chunk
-        rewritten by later flushes would leave dead space in the file).
+    chunk_records : records per chunk along ``time`` of a new file; default: the
+        number of records of the first flush, so that a flush writes whole chunks
+        (a chunk rewritten by later flushes would leave dead space in the file). A
+        resumed file keeps its own (:attr:`chunk_records`).
     attrs : extra global attributes of a new file (numbers, strings or lists of
         numbers), e.g. the ``continued_from`` attributes of a continued run
         (:meth:`RunState.attrs`); not used on resume (the file has them).
@@ -277,6 +280,8 @@ class RunWriter:
         self._shadow, self._link, self._creating = _side_paths(self.path)
         self._pending: list[tuple[float, dict[str, np.ndarray]]] = []
         self._behind: list[tuple[float, dict[str, np.ndarray]]] = []
+        #: whole chunks of the last flush, compressed, for the shadow at the next one
+        self._deflated: dict[int, dict[str, bytes]] = {}
         self._checkpoint: dict[str, Any] | None = None
         self._chunk = chunk_records
         self._extra_attrs = dict(attrs or {})
@@ -357,7 +362,7 @@ class RunWriter:
                                      f"differs from the file's")
             self._published = len(nc.dimensions["time"])
             self._last = float(nc["time"][self._published - 1]) if self._published else None
-            if self._chunk is None and "phi" in nc.variables:
+            if "phi" in nc.variables:
                 self._chunk = int(nc["phi"].chunking()[0])
             history = nc.getncattr("history") if "history" in nc.ncattrs() else ""
         self._new_attrs = {"history": f"{history}\n{_history_line('resumed')}".strip()}
@@ -413,6 +418,11 @@ class RunWriter:
         self._checkpoint = _check_checkpoint(checkpoint)
 
     @property
+    def chunk_records(self) -> int | None:
+        """Records per chunk along ``time`` (None until the first flush sets it)."""
+        return self._chunk
+
+    @property
     def n_records(self) -> int:
         """Records appended so far (flushed or not), including those of earlier sessions."""
         return self._published + len(self._pending)
@@ -442,6 +452,8 @@ class RunWriter:
         self._last = self._pending[-1][0]
         self._in_shadow = old_published if self._linked else self._published
         self._behind = self._pending if self._linked else []
+        self._deflated = {k: chunks for k, chunks in self._deflated.items()
+                          if self._linked and k * self._chunk >= old_published}
         self._pending = []
         if self._attr_flushes < 2:
             self._attr_flushes += 1
@@ -458,6 +470,64 @@ class RunWriter:
             self._in_shadow = self._published
 
     def _write_batch(self, batch, start: int) -> None:
+        """Write ``batch`` as records start, start + 1, ... of the shadow, with the checkpoint.
+
+        The whole chunks of the batch are compressed once (:func:`_deflate_chunk`, kept
+        for the next shadow) and written as they are stored (h5py's direct chunk
+        write). Once the shadow has every variable and the checkpoint's shapes, the
+        whole flush goes through h5py, which opens the file in 0.2 ms where netCDF-C
+        takes about 10 ms on a run file (measured, §12.2); before, netCDF4
+        creates the variables, attributes and checkpoint (docs/model.md §12.2).
+        """
+        import h5py
+
+        stop = start + len(batch)
+        c = self._chunk
+        whole = range(-(-start // c), stop // c)  # the chunks the batch fills
+        ends = ((0, whole.start * c - start), (whole.stop * c - start, len(batch))) if whole \
+            else ((0, len(batch)),)  # the parts of chunks at either end
+        data = {v.name: np.stack([rec[v.name] for _, rec in batch]) for v in TIME_SERIES}
+        data = {name: value for name, value in data.items() if value.size}
+        for k in whole:
+            if k not in self._deflated:
+                a = k * c - start
+                self._deflated[k] = {name: _deflate_chunk(value[a:a + c])
+                                     for name, value in data.items()}
+        times = np.array([t for t, _ in batch])
+        layout = _checkpoint_layout(self._checkpoint, stop - 1, batch[-1][0])
+        with h5py.File(self._shadow, "r+") as h5:
+            steady = not (self._attr_flushes < 2 and self._new_attrs) and \
+                set(data) <= set(h5.keys())
+            checkpoint = _checkpoint_variables(h5, self._checkpoint) if steady else None
+            steady = checkpoint is not None
+            if steady:
+                datasets = {name: h5[name] for name in data}
+                _put(h5["time"], times, start)
+                for name, value in data.items():
+                    for a, b in ends:
+                        _put(datasets[name], value[a:b], start + a)
+                _write_checkpoint_h5(h5[CHECKPOINT_GROUP], checkpoint, layout)
+                self._put_chunks(datasets, whole, stop)
+        if not steady:
+            self._write_nc(times, data, start, ends, layout)
+            if whole:
+                with h5py.File(self._shadow, "r+") as h5:
+                    self._put_chunks({name: h5[name] for name in data}, whole, stop)
+
+    def _put_chunks(self, datasets, whole: range, stop: int) -> None:
+        """The compressed whole chunks ``whole`` into their h5py datasets (extended to
+        ``stop`` records), as HDF5 stores them (write_direct_chunk)."""
+        c = self._chunk
+        for name, dataset in datasets.items():
+            if dataset.shape[0] < stop:
+                dataset.resize(stop, axis=0)
+            rest = (0,) * (dataset.ndim - 1)
+            for k in whole:
+                dataset.id.write_direct_chunk((k * c, *rest), self._deflated[k][name])
+
+    def _write_nc(self, times, data, start: int, ends, layout: str) -> None:
+        """The netCDF4 part of a flush: the attributes, the variables (created on the
+        first flush), the times, the ends of the batch and the checkpoint."""
         import netCDF4
 
         with netCDF4.Dataset(self._shadow, "a") as nc:
@@ -469,13 +539,12 @@ class RunWriter:
                     var = nc.createVariable(v.name, v.dtype, v.dims, zlib=True, shuffle=True,
                                             complevel=COMPLEVEL, chunksizes=chunks)
                     var.setncatts(v.attrs)
-            stop = start + len(batch)
-            nc["time"][start:stop] = np.array([t for t, _ in batch])
-            for v in TIME_SERIES:
-                data = np.stack([rec[v.name] for _, rec in batch])
-                if data.size:
-                    nc[v.name][start:stop] = data
-            _write_checkpoint(nc, self._checkpoint, stop - 1, batch[-1][0])
+            nc["time"][start:start + len(times)] = times
+            for name, value in data.items():
+                for a, b in ends:
+                    if a < b:
+                        nc[name][start + a:start + b] = value[a:b]
+            _write_checkpoint(nc, self._checkpoint, layout)
 
     def _publish(self) -> None:
         _fsync_path(self._shadow)
@@ -517,6 +586,19 @@ class RunWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _deflate_chunk(data: np.ndarray) -> bytes:
+    """One whole chunk of a time series as HDF5 stores it under shuffle and zlib (the
+    filters netCDF4's zlib=True, shuffle=True set): the shuffle filter's byte planes
+    (byte j of every element, j = 0 .. itemsize - 1, one plane after the other),
+    then a zlib stream (RFC 1950, HDF5's deflate filter, which any zlib inflates),
+    here by ISA-L's deflate (isal) at COMPLEVEL, 7x faster than zlib's level 1
+    (docs/model.md §12.2)."""
+    from isal import isal_zlib
+
+    planes = np.ascontiguousarray(data).view(np.uint8).reshape(-1, data.dtype.itemsize).T
+    return isal_zlib.compress(np.ascontiguousarray(planes), COMPLEVEL)
 
 
 # -- validation of what is written ---------------------------------------------
@@ -573,21 +655,34 @@ def _check_checkpoint(checkpoint: Mapping[str, Any]) -> dict[str, Any]:
 
 
 # -- the checkpoint group ---------------------------------------------------------
-def _write_checkpoint(nc, checkpoint: dict[str, Any], record: int, time: float) -> None:
-    """Write ``checkpoint`` into the group CHECKPOINT_GROUP.
+def _checkpoint_layout(checkpoint: dict[str, Any], record: int, time: float) -> str:
+    """The group attribute ``layout`` (JSON): the record the checkpoint belongs to, its
+    time, the shape and dtype of each array entry and the strings."""
+    entries: dict[str, Any] = {}
+    for key, value in checkpoint.items():
+        entries[key] = {"str": value} if isinstance(value, str) else {
+            "dtype": value.dtype.str, "shape": list(value.shape)}
+    return json.dumps({"record": record, "time": time, "entries": entries})
+
+
+def _stored(value: np.ndarray) -> np.ndarray:
+    """A checkpoint array as stored (booleans as uint8)."""
+    return value.astype(np.uint8) if value.dtype.kind == "b" else value
+
+
+def _write_checkpoint(nc, checkpoint: dict[str, Any], layout: str) -> None:
+    """Write ``checkpoint`` into the group CHECKPOINT_GROUP (netCDF4).
 
     Each array is a variable whose dimensions are unlimited (so a later
     checkpoint may have another shape), chunked and uncompressed, so that it is
-    overwritten in place; the group attribute ``layout`` (JSON) records the
-    record it belongs to, the shape and dtype of each entry and the strings.
+    overwritten in place; the group attribute ``layout`` (:func:`_checkpoint_layout`)
+    records the record it belongs to, the shape and dtype of each entry and the strings.
     """
     group = nc.groups.get(CHECKPOINT_GROUP) or nc.createGroup(CHECKPOINT_GROUP)
-    entries: dict[str, Any] = {}
     for key, value in checkpoint.items():
         if isinstance(value, str):
-            entries[key] = {"str": value}
             continue
-        stored = value.astype(np.uint8) if value.dtype.kind == "b" else value
+        stored = _stored(value)
         if key in group.variables:
             var = group[key]
             if var.dtype != stored.dtype or var.ndim != stored.ndim:
@@ -604,8 +699,54 @@ def _write_checkpoint(nc, checkpoint: dict[str, Any], record: int, time: float) 
             var.assignValue(stored)
         elif stored.size:
             var[tuple(slice(0, n) for n in stored.shape)] = stored
-        entries[key] = {"dtype": value.dtype.str, "shape": list(stored.shape)}
-    group.setncattr("layout", json.dumps({"record": record, "time": time, "entries": entries}))
+    group.setncattr("layout", layout)
+
+
+def _checkpoint_variables(h5, checkpoint: dict[str, Any]) -> dict[str, Any] | None:
+    """The file's checkpoint variables (h5py) of the array entries, if each has its
+    entry's dtype and shape, so that :func:`_write_checkpoint_h5` can overwrite them in
+    place; else None."""
+    group = h5.get(CHECKPOINT_GROUP)
+    if group is None:
+        return None
+    variables = {}
+    for key, value in checkpoint.items():
+        if isinstance(value, str):
+            continue
+        stored = _stored(value)
+        var = group.get(key)
+        if var is None or var.dtype != stored.dtype or var.shape != stored.shape:
+            return None
+        variables[key] = (var, stored)
+    return variables
+
+
+def _write_checkpoint_h5(group, variables: dict[str, Any], layout: str) -> None:
+    """:func:`_write_checkpoint` through h5py, into the variables of
+    :func:`_checkpoint_variables`: the arrays in place, and ``layout`` as netCDF-C
+    writes a text attribute (an HDF5 fixed-length, null-terminated ASCII string,
+    which it reads back as NC_CHAR)."""
+    import h5py
+
+    for var, stored in variables.values():
+        var[()] = stored
+    text = layout.encode("ascii")
+    string = h5py.h5t.C_S1.copy()
+    string.set_size(len(text))
+    if h5py.h5a.exists(group.id, b"layout"):
+        h5py.h5a.delete(group.id, b"layout")
+    attr = h5py.h5a.create(group.id, b"layout", string, h5py.h5s.create(h5py.h5s.SCALAR))
+    attr.write(np.array(text, dtype=f"S{len(text)}"), mtype=string)
+
+
+def _put(dataset, value: np.ndarray, start: int) -> None:
+    """Write ``value`` as records start, start + 1, ... of an h5py dataset, extending it."""
+    if not len(value):
+        return
+    stop = start + len(value)
+    if dataset.shape[0] < stop:
+        dataset.resize(stop, axis=0)
+    dataset[start:stop] = value
 
 
 def _open_nc(path: Path):

@@ -111,7 +111,10 @@ class Simulation:
     overwrite : bool, optional
         Replace an existing output file.
     flush_every : int, optional
-        Records between flushes of the run file, >= 1.
+        Records between flushes of the run file, >= 1; also the records of one of
+        its chunks, so that a flush writes whole chunks (docs/model.md §12.2). A
+        resumed file keeps its own chunks and is flushed at their boundaries,
+        the first time at the first boundary.
     progress : bool, optional
         Show a tqdm progress bar (only when stderr is a terminal).
     resume : bool, optional
@@ -349,7 +352,8 @@ class Simulation:
         from sperm.io import RunWriter
 
         self._writer = RunWriter(self.output, self.params, self.static(), overwrite, resume=resume,
-                                 attrs=self.start_attrs)
+                                 chunk_records=self.flush_every, attrs=self.start_attrs)
+        self._unaligned = self._writer.n_records % self._writer.chunk_records != 0
 
     # -- state ----------------------------------------------------------------------
     @property
@@ -466,9 +470,12 @@ class Simulation:
         self._save_first = False
         self._next_save = self._save_index_after(self.time)
         self._unflushed += 1
-        if self._writer is not None and self._unflushed >= self.flush_every:
-            self._writer.flush()
+        w = self._writer
+        if w is not None and w.n_records % w.chunk_records == 0 and (
+                self._unflushed >= self.flush_every or self._unaligned):
+            w.flush()
             self._unflushed = 0
+            self._unaligned = False
 
     def run(self, t_end: float, stop=None):
         """Advance to ``t_end`` and return the saved records.

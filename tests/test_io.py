@@ -222,12 +222,13 @@ def test_failed_flush_keeps_the_published_file_and_recovers(tmp_path, params, rn
     for i in range(4):
         w.append(i * 0.1, records[i], {"i": i})
         w.flush()
-    real = io._write_checkpoint
-
     def disk_full(*args):
         raise OSError(errno.ENOSPC, "No space left on device")
 
+    # the checkpoint is written by netCDF4 on the first flushes, by h5py after
+    real = io._write_checkpoint, io._write_checkpoint_h5
     monkeypatch.setattr(io, "_write_checkpoint", disk_full)
+    monkeypatch.setattr(io, "_write_checkpoint_h5", disk_full)
     w.append(0.4, records[4], {"i": 4})
     with pytest.raises(io.RunOutputError, match=r"disk full.*holds 4 records"):
         w.flush()
@@ -235,7 +236,8 @@ def test_failed_flush_keeps_the_published_file_and_recovers(tmp_path, params, rn
         assert ds.sizes["time"] == 4
         np.testing.assert_array_equal(ds.phi.values[3], records[3]["phi"])
     assert io.read_checkpoint(path)[1]["i"] == 3
-    monkeypatch.setattr(io, "_write_checkpoint", real)
+    monkeypatch.setattr(io, "_write_checkpoint", real[0])
+    monkeypatch.setattr(io, "_write_checkpoint_h5", real[1])
     w.append(0.5, records[5], {"i": 5})
     w.close()
     with io.open_run(path) as ds:
@@ -279,6 +281,62 @@ def test_many_small_flushes_leave_no_dead_space(tmp_path, params, rng):
                     w.flush()
         sizes.append(os.path.getsize(tmp_path / name))
     assert sizes[1] < 1.1 * sizes[0]
+
+
+def test_whole_chunks_are_compressed_once_and_read_back_exactly(tmp_path, params, rng,
+                                                                monkeypatch):
+    """Flushes of 3, 4, 9, 1 and 8 records into chunks of 4 (docs/model.md §12.2): the
+    whole chunks go in as compressed bytes (shuffle, then deflate by ISA-L), each
+    compressed once though written into two files, the ends of the batches through
+    HDF5's filters, from the third flush everything through h5py; netCDF-C's HDF5
+    (not the h5py that wrote) and xarray read every record and the checkpoint back
+    bit for bit, with the filters the contract names."""
+    calls = collections.Counter()
+    deflate = io._deflate_chunk
+
+    def counted(data):
+        calls[data.tobytes()] += 1
+        return deflate(data)
+
+    monkeypatch.setattr(io, "_deflate_chunk", counted)
+    through_netcdf = []
+    write_nc = io.RunWriter._write_nc
+    monkeypatch.setattr(io.RunWriter, "_write_nc",
+                        lambda self, *a: through_netcdf.append(1) or write_nc(self, *a))
+    path = tmp_path / "run.nc"
+    static = make_static(rng)
+    records, n = [], 0
+    with io.RunWriter(path, params, static, chunk_records=4) as w:
+        for size in (3, 4, 9, 1, 8):
+            for _ in range(size):
+                records.append(make_record(rng))
+                w.append(n * 0.01, records[-1], {"i": n})
+                n += 1
+            w.flush()
+    # netCDF4 creates the variables and checkpoint in both files; then h5py alone
+    assert len(through_netcdf) == 2
+    assert io.read_checkpoint(path)[1] == {"i": n - 1}
+    # records 0-24 fill chunks 0 (records 0-3, by the second flush, which also brings
+    # the shadow up to the first), 1-3 (the third) and 4-5 (the last); 6 is partial
+    assert len(calls) == 6 * len(TIME_SERIES)
+    assert set(calls.values()) == {1}
+    with netCDF4.Dataset(path) as nc:
+        assert len(nc.dimensions["time"]) == n
+        for v in TIME_SERIES:
+            var = nc[v.name]
+            assert var.filters()["zlib"]
+            assert var.filters()["shuffle"]
+            assert var.chunking()[0] == 4
+            np.testing.assert_array_equal(var[:].data, [rec[v.name] for rec in records])
+    with io.open_run(path) as ds:
+        assert ds.sizes["time"] == n
+        np.testing.assert_array_equal(ds.f_head.values, [rec["f_head"] for rec in records])
+    # the compressed chunk inflates with plain zlib to the shuffled bytes
+    import zlib
+
+    data = records[0]["f_head"]
+    planes = zlib.decompress(deflate(data))
+    assert planes == data.view(np.uint8).reshape(-1, 8).T.tobytes()
 
 
 def test_resume_mode_appends_and_checks_params(tmp_path, params, rng):

@@ -69,6 +69,30 @@ def test_stopped_at_half_and_resumed_is_the_uninterrupted_run(tmp_path, referenc
     assert resume_run(path, T_END, progress=False) == "complete"
 
 
+def test_flushes_fall_on_chunk_boundaries_after_a_resume(tmp_path, reference, monkeypatch):
+    """Stopped mid-chunk, a resumed run flushes at the file's chunk boundaries (the
+    first one early), so that its flushes write whole chunks (docs/model.md §12.2);
+    the run is still the uninterrupted one, bit for bit."""
+    flushed = []
+    flush = io.RunWriter.flush
+
+    def counted(self):
+        if self._pending:
+            flushed.append((self.n_records, self.chunk_records))
+        flush(self)
+
+    monkeypatch.setattr(io.RunWriter, "flush", counted)
+    path = tmp_path / "run.nc"
+    sim = sperm.Simulation(PARAMS, output=path, flush_every=4, progress=False)
+    sim.run(0.13)  # records at 0, 0.01, ..., 0.13: 14, two whole chunks and 2 more
+    assert flushed == [(4, 4), (8, 4), (12, 4), (14, 4)]
+    flushed.clear()
+    sim.run(T_END)
+    n = reference.sizes["time"]
+    assert flushed == [(k, 4) for k in range(16, n, 4)] + [(n, 4)] * (n % 4 != 0)
+    assert assert_same_run(path, reference) == 0.0
+
+
 def wait_for_records(path: Path, n: int, proc, timeout=60.0) -> None:
     """Wait until the published run file holds at least ``n`` records."""
     start = time.monotonic()
