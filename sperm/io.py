@@ -290,6 +290,11 @@ class RunWriter:
         self._attr_flushes = 0
         self._linked = True
         check_output_path(self.path)
+        # the flushes write through h5py and compress with isal: a missing one fails here,
+        # before the run, not at its second flush
+        import h5py  # noqa: F401
+        import isal  # noqa: F401
+
         self._lock = self._acquire_lock()
         # a writer dropped without close() (an exception in a long-lived worker) must not
         # keep its lock for the life of the process
