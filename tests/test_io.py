@@ -125,10 +125,12 @@ def test_round_trip_is_exact_and_follows_the_contract(tmp_path, params, rng):
 
 
 def test_checkpoint_shapes_may_change_between_flushes(tmp_path, params, rng):
-    """A stepper history that grows (first-order start, then two levels) round-trips."""
+    """A stepper history that grows (first-order start, then two levels) round-trips,
+    the flushes going through netCDF4 when a shape changes and through h5py while the
+    shapes stay those of the file (docs/model.md §12.2)."""
     path = tmp_path / "run.nc"
     with io.RunWriter(path, params, make_static(rng)) as w:
-        for i, levels in enumerate((1, 2, 3, 2)):
+        for i, levels in enumerate((1, 2, 3, 2, 2, 2, 3, 3, 3, 1)):
             history = rng.standard_normal((levels, NF))
             w.append(i * 0.1, make_record(rng), {"history": history})
             w.flush()
@@ -139,14 +141,18 @@ def test_checkpoint_shapes_may_change_between_flushes(tmp_path, params, rng):
 def test_headless_run_has_zero_elements(tmp_path, params, rng):
     path = tmp_path / "tethered.nc"
     static = make_static(rng, ne=0, nv=0)
-    rec = make_record(rng, ne=0)
-    with io.RunWriter(path, params.replace(base="clamped"), static) as w:
-        w.append(0.0, rec, {"step": 0})
-        w.append(0.2, rec, {"step": 1})
+    records = [make_record(rng, ne=0) for _ in range(9)]
+    # flushes of 2 into chunks of 2: the later ones through h5py, f_head (n, 0, 3) aside
+    with io.RunWriter(path, params.replace(base="clamped"), static, chunk_records=2) as w:
+        for i, rec in enumerate(records):
+            w.append(0.2 * i, rec, {"step": np.int64(i)})
+            if i % 2:
+                w.flush()
     ds = io.open_run(path)
-    assert ds.f_head.shape == (2, 0, 3)
-    np.testing.assert_array_equal(ds.phi.values[1], rec["phi"])
+    assert ds.f_head.shape == (9, 0, 3)
+    np.testing.assert_array_equal(ds.phi.values, [rec["phi"] for rec in records])
     ds.close()
+    assert io.read_checkpoint(path)[1]["step"] == 8
 
 
 def test_bad_records_and_static_are_rejected(tmp_path, params, rng):
