@@ -25,7 +25,7 @@ import numpy as np
 
 from flowviz.base.contract import TIME_SERIES
 from sperm import Params
-from sperm.io import COMPLEVEL, RunWriter, _checkpoint_layout, _write_checkpoint
+from sperm.io import COMPLEVEL, RunWriter, _check_checkpoint, _checkpoint_layout, _write_checkpoint
 from sperm.simulation import Simulation
 
 
@@ -71,8 +71,7 @@ def with_netcdf(path, params, static, records, dt, flush_every) -> list[float]:
             for v in TIME_SERIES:
                 data = np.stack([records[i][0][v.name] for i in range(lo, hi)])
                 nc[v.name][lo:hi] = data
-            ck = {k: (v if isinstance(v, str) else np.asarray(v))
-                  for k, v in records[hi - 1][1].items()}
+            ck = _check_checkpoint(records[hi - 1][1])
             _write_checkpoint(nc, ck, _checkpoint_layout(ck, hi - 1, (hi - 1) * dt))
         fd = os.open(path, os.O_RDONLY)
         os.fsync(fd)

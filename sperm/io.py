@@ -458,7 +458,7 @@ class RunWriter:
         self._in_shadow = old_published if self._linked else self._published
         self._behind = self._pending if self._linked else []
         self._deflated = {k: chunks for k, chunks in self._deflated.items()
-                          if self._linked and k * self._chunk >= old_published}
+                          if k * self._chunk >= old_published} if self._linked else {}
         self._pending = []
         if self._attr_flushes < 2:
             self._attr_flushes += 1
@@ -501,9 +501,9 @@ class RunWriter:
         times = np.array([t for t, _ in batch])
         layout = _checkpoint_layout(self._checkpoint, stop - 1, batch[-1][0])
         with h5py.File(self._shadow, "r+") as h5:
-            steady = not (self._attr_flushes < 2 and self._new_attrs) and \
+            structured = not (self._attr_flushes < 2 and self._new_attrs) and \
                 set(data) <= set(h5.keys())
-            checkpoint = _checkpoint_variables(h5, self._checkpoint) if steady else None
+            checkpoint = _checkpoint_variables(h5, self._checkpoint) if structured else None
             steady = checkpoint is not None
             if steady:
                 datasets = {name: h5[name] for name in data}
@@ -524,8 +524,7 @@ class RunWriter:
         ``stop`` records), as HDF5 stores them (write_direct_chunk)."""
         c = self._chunk
         for name, dataset in datasets.items():
-            if dataset.shape[0] < stop:
-                dataset.resize(stop, axis=0)
+            _extend(dataset, stop)
             rest = (0,) * (dataset.ndim - 1)
             for k in whole:
                 dataset.id.write_direct_chunk((k * c, *rest), self._deflated[k][name])
@@ -744,14 +743,18 @@ def _write_checkpoint_h5(group, variables: dict[str, Any], layout: str) -> None:
     attr.write(np.array(text, dtype=f"S{len(text)}"), mtype=string)
 
 
+def _extend(dataset, stop: int) -> None:
+    """Extend an h5py dataset along ``time`` to at least ``stop`` records."""
+    if dataset.shape[0] < stop:
+        dataset.resize(stop, axis=0)
+
+
 def _put(dataset, value: np.ndarray, start: int) -> None:
     """Write ``value`` as records start, start + 1, ... of an h5py dataset, extending it."""
     if not len(value):
         return
-    stop = start + len(value)
-    if dataset.shape[0] < stop:
-        dataset.resize(stop, axis=0)
-    dataset[start:stop] = value
+    _extend(dataset, start + len(value))
+    dataset[start:start + len(value)] = value
 
 
 def _open_nc(path: Path):
