@@ -14,7 +14,7 @@ the serial Stokeslet kernel's pairs per second from flowviz.base.kernels):
 - head traction: 1 Stokeslet sum (Nh x Nf) and one product with A_hh^-1 (3Nh x 3Nh);
 - non-local K: 1 Stokeslet sum (Nf x Nf) and the self terms;
 - head on flagellum: single layer at Nf targets (regular rule of q points per element,
-  Nf q Nh pairs in the floor; near rules by the junction extra);
+  Params.disturbance_rule, Nf q Nh pairs in the floor; near rules by the junction extra);
 - kinetics: the implicit motor update.
 
 ``--beats N`` also times N beats of three cases at the given resolution and the
@@ -35,7 +35,7 @@ import time
 import numpy as np
 
 from flowviz.base.kernels import stokeslet_sum
-from flowviz.quadrature import HEAD_RULE, triangle_rule
+from flowviz.quadrature import triangle_rule
 from sperm import Params
 from sperm.hydro import slender
 from sperm.hydro.coupling import _matvec
@@ -77,7 +77,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
         "head traction (sum + A^-1 product)": lambda: sw.head_traction(sol, "single"),
         "non-local K": lambda: slender.nonlocal_operator(sol.x, sol.phi, sol.f_flagellum),
         "head on flagellum (single layer)": lambda: sw.head.single_layer(
-            xb, f_hb, parallel=False),
+            xb, f_hb, parallel=False, rule=p.disturbance_rule),
         "kinetics (implicit motors)": lambda: sw.motor_rates(
             np.stack((n_plus, n_minus)), sol.phi_dot - sol.phi_dot[0], 1e-3),
     }
@@ -98,7 +98,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
     t_matvec = _best(lambda: _matvec(a_inv, vec), reps)
     big = np.random.default_rng(0).standard_normal((2000, 3))
     t_pairs = _best(lambda: stokeslet_sum(big, big, big, parallel=False), 3) / 2000**2
-    q = triangle_rule(HEAD_RULE)[1].shape[0]
+    q = triangle_rule(p.disturbance_rule)[1].shape[0]  # the regular rule of u^d's head part
     # border rows 3 Nf Nh, head traction Nh Nf, K Nf^2, head on flagellum Nf q Nh
     pairs = 3 * nf * nh + nh * nf + nf * nf + nf * q * nh
     floor = pairs * t_pairs + t_matvec

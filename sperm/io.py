@@ -481,7 +481,8 @@ class RunWriter:
         for the next shadow) and written as they are stored (h5py's direct chunk
         write). Once the shadow has every variable and the checkpoint's shapes, the
         whole flush goes through h5py, which opens the file in 0.2 ms where netCDF-C
-        takes about 10 ms on a run file (measured, §12.2); before, netCDF4
+        takes about 10 ms on a run file (measured, §12.2), with a resumed file's new
+        ``history`` (ASCII text; other text goes through netCDF4); before, netCDF4
         creates the variables, attributes and checkpoint (docs/model.md §12.2).
         """
         import h5py
@@ -500,12 +501,15 @@ class RunWriter:
                                      for name, value in data.items()}
         times = np.array([t for t, _ in batch])
         layout = _checkpoint_layout(self._checkpoint, stop - 1, batch[-1][0])
+        attrs = self._new_attrs if self._attr_flushes < 2 else {}
         with h5py.File(self._shadow, "r+") as h5:
-            structured = not (self._attr_flushes < 2 and self._new_attrs) and \
-                set(data) <= set(h5.keys())
+            structured = set(data) <= set(h5.keys()) and all(
+                isinstance(value, str) and value.isascii() for value in attrs.values())
             checkpoint = _checkpoint_variables(h5, self._checkpoint) if structured else None
             steady = checkpoint is not None
             if steady:
+                for name, value in attrs.items():
+                    _set_text_attribute(h5.id, name, value)
                 datasets = {name: h5[name] for name in data}
                 _put(h5["time"], times, start)
                 for name, value in data.items():
@@ -730,17 +734,25 @@ def _write_checkpoint_h5(group, variables: dict[str, Any], layout: str) -> None:
     :func:`_checkpoint_variables`: the arrays in place, and ``layout`` as netCDF-C
     writes a text attribute (an HDF5 fixed-length, null-terminated ASCII string,
     which it reads back as NC_CHAR)."""
-    import h5py
-
     for var, stored in variables.values():
         var[()] = stored
-    text = layout.encode("ascii")
+    _set_text_attribute(group.id, "layout", layout)
+
+
+def _set_text_attribute(location, name: str, value: str) -> None:
+    """The attribute ``name`` of an h5py object id (a group's) set to the ASCII text
+    ``value`` as netCDF-C writes a text attribute: an HDF5 fixed-length,
+    null-terminated ASCII string, which netCDF-C reads back as NC_CHAR."""
+    import h5py
+
+    text = value.encode("ascii")
     string = h5py.h5t.C_S1.copy()
-    string.set_size(len(text))
-    if h5py.h5a.exists(group.id, b"layout"):
-        h5py.h5a.delete(group.id, b"layout")
-    attr = h5py.h5a.create(group.id, b"layout", string, h5py.h5s.create(h5py.h5s.SCALAR))
-    attr.write(np.array(text, dtype=f"S{len(text)}"), mtype=string)
+    string.set_size(max(len(text), 1))
+    key = name.encode("ascii")
+    if h5py.h5a.exists(location, key):
+        h5py.h5a.delete(location, key)
+    attr = h5py.h5a.create(location, key, string, h5py.h5s.create(h5py.h5s.SCALAR))
+    attr.write(np.array(text, dtype=f"S{max(len(text), 1)}"), mtype=string)
 
 
 def _extend(dataset, stop: int) -> None:

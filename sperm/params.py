@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from flowviz.base import checks
+from flowviz.quadrature import HEAD_RULE, RULE_DEGREES
 
 #: Head mesh sizes offered: an icosahedron subdivided k = 1..4 times.
 HEAD_MESH_SIZES = (80, 320, 1280, 5120)
@@ -30,6 +31,11 @@ TOL_DEFAULT = 4e-4
 #: (docs/model.md §8.7, seventh pass)
 SCHEME_DEFAULT = "sbdf3"
 DT_DEFAULT = 2e-3
+#: default regular triangle rule (flowviz.quadrature.triangle_rule) of the head's single
+#: layer at the flagellum in the time step's disturbance velocity u^d (docs/model.md §7.4):
+#: 3 points of degree 2 instead of HEAD_RULE's 7, within 4e-5 of max |u^d| of it at a
+#: beating shape, and a step 10 % cheaper
+DISTURBANCE_RULE_DEFAULT = "strang3"
 #: default steps dt between records: a record every 0.02 tau0, about 150 per beat
 SAVE_EVERY_DEFAULT = 10
 #: default largest time between evaluations of the disturbance velocity u^d (units
@@ -128,6 +134,12 @@ class Params:
     scheme : str
         Time-stepping scheme, a name registered in sperm.steppers ("sbdf1",
         "sbdf2", "sbdf3"). Default SCHEME_DEFAULT = "sbdf3".
+    disturbance_rule : str
+        Regular triangle rule of the head's single layer at the flagellum in the
+        disturbance velocity u^d, a name of flowviz.quadrature.RULE_DEGREES (the near
+        elements take the near rules whatever it is; docs/model.md §7.4). Default
+        DISTURBANCE_RULE_DEFAULT = "strang3"; "radon7" is the head's own rule
+        (flowviz.quadrature.HEAD_RULE), which files written before 2026-12-23 used.
     seed : int
         Seed of the initial random perturbation, >= 0. Default 0.
     perturbation : float
@@ -175,6 +187,7 @@ class Params:
     base: str = "free"
     hydrodynamics: str = "nonlocal"
     scheme: str = SCHEME_DEFAULT
+    disturbance_rule: str = DISTURBANCE_RULE_DEFAULT
     seed: int = 0
     perturbation: float = 1e-3
     mu_a_rate: float = 0.0
@@ -242,6 +255,8 @@ class Params:
         checks.choice("hydrodynamics", self.hydrodynamics, HYDRODYNAMICS, error=ParameterError)
         if not isinstance(self.scheme, str) or not self.scheme:
             raise ParameterError(f"scheme = {self.scheme!r} must be a scheme name")
+        checks.choice("disturbance_rule", self.disturbance_rule, tuple(RULE_DEGREES),
+                      error=ParameterError)
         self._validate_ramp()
 
     def _validate_ramp(self) -> None:
@@ -391,6 +406,8 @@ class Params:
             data["lag_interval"] = 0.0  # a file written before the multirate lag
         if "lag_interval" in data and "lag_tol" not in data:
             data["lag_tol"] = 0.0  # a file written before the adaptive lag intervals
+        if "tol" in data and "disturbance_rule" not in data:
+            data["disturbance_rule"] = HEAD_RULE  # a file written before the field
         return cls.from_dict(data)
 
     @classmethod

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.linalg import lapack
 
 from flowviz.quadrature import HEAD_RULE, SingleLayer
 from sperm import dynein, flagellum
@@ -187,6 +186,72 @@ def _banded_system(phi, x0, n_plus, n_minus, mu_a, zeta, gamma, scale, d1w, d2w,
     for i in range(1, nf - 1):
         B[2, 3 * i + 2] = -(c_active[i] + gamma * mu)
     return phi_s, t, n, x, ab.reshape(3 * nf, n_rows).T, B.T, active
+
+
+@njit(cache=True)
+def _factorised_system(phi, x0, n_plus, n_minus, mu_a, zeta, gamma, scale, d1w, d2w, xp, xn,
+                       sp4, mu, flat_src, flat_dst, n_rows, kl, ku):
+    """:func:`_banded_system` with its banded matrix LU-factorised in place (:func:`_band_lu`,
+    kl, ku its bandwidths), one compiled call: (phi_s, t, n, x, lu, piv, info, B, mu_a nbar)."""
+    phi_s, t, n, x, ab, B, active = _banded_system(phi, x0, n_plus, n_minus, mu_a, zeta, gamma,
+                                                   scale, d1w, d2w, xp, xn, sp4, mu, flat_src,
+                                                   flat_dst, n_rows)
+    piv = np.empty(ab.shape[1], dtype=np.int32)
+    info = _band_lu(ab, kl, ku, piv)
+    return phi_s, t, n, x, ab, piv, info, B, active
+
+
+#: the error of a zero pivot in the banded LU (its column)
+_SINGULAR = "the coupled system is singular (zero pivot in column {} of its banded LU)"
+
+
+@njit(cache=True)
+def _band_lu(ab, kl, ku, piv):
+    """LU factorisation with partial pivoting of a banded matrix in LAPACK dgbtrf storage,
+    in place: LAPACK's unblocked dgbtf2 (which dgbtrf calls for kl below its block size,
+    as here), its operations in its order. A[r, c] is ab[kl + ku + r - c, c], the first kl
+    rows hold the fill-in; column j: the first largest |A[r, j]|, r = j .. j + kl (idamax),
+    is swapped into row j over the columns the band reaches (dswap), the multipliers
+    scaled by 1 / A[j, j] (dscal) and the trailing band updated a - x (y) (dger with
+    alpha = -1). piv[j] is the 0-based row swapped with j (scipy's convention, which
+    :func:`_band_solve` takes). Returns LAPACK's info: 0, or j + 1 for the first zero
+    pivot A[j, j] (the factorisation is then completed, but singular)."""
+    n = ab.shape[1]
+    kv = ku + kl
+    for j in range(ku + 1, min(kv, n)):  # the fill-in of the first columns
+        for i in range(kv - j, kl):
+            ab[i, j] = 0.0
+    info = 0
+    ju = 0
+    for j in range(n):
+        if j + kv < n:
+            for i in range(kl):
+                ab[i, j + kv] = 0.0
+        km = min(kl, n - 1 - j)
+        jp = 0
+        big = abs(ab[kv, j])
+        for i in range(1, km + 1):
+            if abs(ab[kv + i, j]) > big:
+                jp, big = i, abs(ab[kv + i, j])
+        piv[j] = j + jp
+        if ab[kv + jp, j] != 0.0:
+            ju = max(ju, min(j + ku + jp, n - 1))
+            if jp != 0:
+                for c in range(j, ju + 1):
+                    a, b = kv + j - c, kv + j + jp - c
+                    ab[a, c], ab[b, c] = ab[b, c], ab[a, c]
+            if km > 0:
+                r = 1.0 / ab[kv, j]
+                for i in range(1, km + 1):
+                    ab[kv + i, j] *= r
+                for c in range(j + 1, ju + 1):
+                    y = -ab[kv + j - c, c]
+                    if y != 0.0:
+                        for i in range(1, km + 1):
+                            ab[kv + j + i - c, c] += ab[kv + i, j] * y
+        elif info == 0:
+            info = j + 1
+    return info
 
 
 @njit(cache=True)
@@ -445,16 +510,27 @@ def _rate_tail(y_expl, phi_dot, v0, n_plus, n_minus, n, f, h, eta, fbar, zeta, D
 
 
 @njit(cache=True)
-def _rate_core(lu, piv, kl, ku, B, P, free, u_d, phi_expl, t, n, x, x0, phi_s, active, R,
-               s_weight, node_weight, panel_split, d1w, d2w, D, xp, xn, mu, y_expl, n_plus,
-               n_minus, h, eta, fbar, zeta, diffusivity, sub, diag, sup, mu_a, w_energy):
-    """:meth:`Swimmer.rate` after the banded LU, in one compiled call (docs/model.md
-    sections 7, 8): the right-hand side (:func:`_right_hand_side`) solved with the border
-    columns B (:func:`_band_solve`), the border rows of the sums P (:func:`_border_rows`;
-    none if not ``free``, the clamp), the unknowns (:func:`_unknowns`) and the motors,
-    powers and dy/dt (:func:`_rate_tail`), as :meth:`Swimmer.system`,
-    :meth:`Swimmer.solve_system` and the tail do them one by one.
-    Returns (dy/dt, P_a, P_d, T, N, phidot, border, f_f, v(0))."""
+def _rate_core(phi, x0, n_plus, n_minus, mu_a, zeta, h, scale, d1w, d2w, xp, xn, sp4, mu,
+               flat_src, flat_dst, n_rows, kl, ku, P, free, u_d, y_expl, R, s_weight,
+               node_weight, panel_split, D, eta, fbar, diffusivity, sub, diag, sup, w_energy):
+    """:meth:`Swimmer.rate` in one compiled call (docs/model.md sections 7, 8): the banded
+    system at the state with gamma = h, LU-factorised (:func:`_factorised_system`), the
+    right-hand side (:func:`_right_hand_side`, the shape phi_expl = y_expl[:Nf]) solved
+    with the border columns B (:func:`_band_solve`), the border rows of the sums P
+    (:func:`_border_rows`; none if not ``free``, the clamp), the unknowns
+    (:func:`_unknowns`) and the motors, powers and dy/dt (:func:`_rate_tail`), as
+    :meth:`Swimmer.system`, :meth:`Swimmer.solve_system` and the tail do them one by one.
+    Returns (info, phi_s, t, n, x, dy/dt, P_a, P_d, T, N, phidot, border, f_f, v(0)); info
+    is the LU's (:func:`_band_lu`): if it is not 0 the system is singular and the rest
+    after x is empty."""
+    phi_s, t, n, x, lu, piv, info, B, active = _factorised_system(
+        phi, x0, n_plus, n_minus, mu_a, zeta, h, scale, d1w, d2w, xp, xn, sp4, mu, flat_src,
+        flat_dst, n_rows, kl, ku)
+    if info != 0:
+        empty = np.empty(0)
+        return (info, phi_s, t, n, x, empty, 0.0, 0.0, empty, empty, empty, empty,
+                np.empty((0, 3)), empty)
+    phi_expl = y_expl[: phi.shape[0]]
     rhs = _right_hand_side(u_d, t, n, phi_s, phi_expl, active, d1w, d2w, xp, xn, mu)
     m, k = B.shape
     columns = np.empty((m, k + 1))
@@ -473,7 +549,7 @@ def _rate_core(lu, piv, kl, ku, B, P, free, u_d, phi_expl, t, n, x, x0, phi_s, a
     tension, normal_force, phi_dot, border, f, v0 = _unknowns(z, Z, C, schur, t, n, phi_s, d1w)
     ydot, p_a, p_d = _rate_tail(y_expl, phi_dot, v0, n_plus, n_minus, n, f, h, eta, fbar, zeta,
                                 diffusivity, sub, diag, sup, mu_a, mu, w_energy, s_weight)
-    return ydot, p_a, p_d, tension, normal_force, phi_dot, border, f, v0
+    return info, phi_s, t, n, x, ydot, p_a, p_d, tension, normal_force, phi_dot, border, f, v0
 
 
 @njit(cache=True)
@@ -797,16 +873,17 @@ class Swimmer:
                       piv=piv, Z=Z, C=C, schur=schur)
 
     def _banded(self, phi, x0, n_plus, n_minus, gamma):
-        """The banded part of the system at one state, LU-factorised (LAPACK dgbtrf), and
-        its border columns: (phi_s, t, n, x, lu, piv, B, mu_a nbar) (:func:`_banded_system`)."""
+        """The banded part of the system at one state, LU-factorised (LAPACK's dgbtf2,
+        compiled), and its border columns: (phi_s, t, n, x, lu, piv, B, mu_a nbar)
+        (:func:`_factorised_system`)."""
         p = self.params
-        phi_s, t, n, x, ab, B, active = _banded_system(
+        phi_s, t, n, x, lu, piv, info, B, active = _factorised_system(
             phi, x0, np.asarray(n_plus, dtype=np.float64), np.asarray(n_minus, dtype=np.float64),
             self.mu_a, p.zeta, float(gamma), self.scale, self._d1.weights, self._d2.weights,
-            *self._drag, p.Sp**4, p.mu, self._flat_src, self._flat_dst, self._n_rows)
-        lu, piv, info = lapack.dgbtrf(ab, self._l, self._u, overwrite_ab=1)
+            *self._drag, p.Sp**4, p.mu, self._flat_src, self._flat_dst, self._n_rows, self._l,
+            self._u)
         if info != 0:
-            raise np.linalg.LinAlgError(f"the coupled system is singular (dgbtrf info = {info})")
+            raise np.linalg.LinAlgError(_SINGULAR.format(info - 1))
         return phi_s, t, n, x, lu, piv, B, active
 
     def solve_system(self, sys_: System, u_d: np.ndarray, phi_expl: np.ndarray) -> Solution:
@@ -872,14 +949,17 @@ class Swimmer:
     def disturbance(self, sol: Solution, f_head_body: np.ndarray) -> np.ndarray:
         """u^d = K[f_f] + H[f_h] at the grid points, (Nf, 3), lab frame (paper Eq. (17)).
 
-        Zero for hydrodynamics = "local"; H = 0 for a clamped filament.
+        H by the head's single layer with Params.disturbance_rule as the regular rule of
+        the elements not near a point (docs/model.md §7.4). Zero for hydrodynamics =
+        "local"; H = 0 for a clamped filament.
         """
         if not self.nonlocal_:
             return np.zeros((self.nf, 3))
         u = slender.nonlocal_operator(sol.x, sol.phi, sol.f_flagellum)
         if self.free:
             xb = self._body_points(sol)
-            u = u + self.head.single_layer(xb, f_head_body, parallel=False) @ sol.rotation.T
+            u = u + self.head.single_layer(xb, f_head_body, parallel=False,
+                                           rule=self.params.disturbance_rule) @ sol.rotation.T
         return u
 
     # -- the lagged quantity of the time step (docs/model.md §8.7) ---------------------
@@ -926,21 +1006,23 @@ class Swimmer:
         phi, n_plus, n_minus, x0 = self.unpack(y_star)
         u_d, border = self.split_lag(lag)
         p = self.params
-        phi_s, t, n, x, lu, piv, B, active = self._banded(phi, x0, n_plus, n_minus, h)
         R = rotation(phi[0])
         if self.free:
             c = self.coupling
-            P = c.border_sums(R, x, x0) if border is None else border
-            rule, D = self.junction_rule, c.resistance
+            if border is None:  # the sums at this state: its points x first
+                border = c.border_sums(R, _frame(phi, x0, self._d1.weights)[3], x0)
+            P, rule, D = border, self.junction_rule, c.resistance
             node_weight, panel_split = rule.node_weight, rule.panel_split
         else:
             P, D, node_weight, panel_split = self._no_border
-        ydot, p_a, p_d, tension, normal_force, phi_dot, v, f, v0 = _rate_core(
-            lu, piv, self._l, self._u, B, P, self.free, u_d, y_expl[: self.nf], t, n, x, x0,
-            phi_s, active, R, self.w, node_weight, panel_split, self._d1.weights,
-            self._d2.weights, D, *self._drag, p.mu, y_expl,
-            n_plus, n_minus, float(h), p.eta, p.fbar, p.zeta, p.D, *self._diffusion, self.mu_a,
-            self.energy_weight)
+        info, phi_s, t, n, x, ydot, p_a, p_d, tension, normal_force, phi_dot, v, f, v0 = \
+            _rate_core(phi, x0, n_plus, n_minus, self.mu_a, p.zeta, float(h), self.scale,
+                       self._d1.weights, self._d2.weights, *self._drag, p.Sp**4, p.mu,
+                       self._flat_src, self._flat_dst, self._n_rows, self._l, self._u, P,
+                       self.free, u_d, y_expl, R, self.w, node_weight, panel_split, D, p.eta,
+                       p.fbar, p.D, *self._diffusion, self.energy_weight)
+        if info != 0:
+            raise np.linalg.LinAlgError(_SINGULAR.format(info - 1))
         sol = Solution(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, tension=tension,
                        normal_force=normal_force, phi_dot=phi_dot, v_t0=float(v[0]),
                        v_n0=float(v[1]), base_velocity=v0, f_flagellum=f)

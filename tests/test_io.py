@@ -365,6 +365,45 @@ def test_resume_mode_appends_and_checks_params(tmp_path, params, rng):
         assert "resumed" in ds.attrs["history"].splitlines()[-1]
 
 
+@pytest.mark.parametrize("created", ["ascii", "non-ascii"])
+def test_a_resumed_file_flushes_through_h5py_with_its_history(tmp_path, params, rng,
+                                                              monkeypatch, created):
+    """A resumed file has its variables and checkpoint: its flushes go through h5py
+    from the first, the new ``history`` line included, which netCDF-C reads back as
+    text (NC_CHAR) with the lines before it; a history that is not ASCII text goes
+    through netCDF4 for the two flushes that bring both files up (docs/model.md §12.2)."""
+    import netCDF4
+
+    path = tmp_path / "run.nc"
+    static, records, _ = write_run(path, params, rng, n=4, flush_every=2, chunk_records=2)
+    first = "created by caf\u00e9" if created == "non-ascii" else "created"
+    with netCDF4.Dataset(path, "a") as nc:
+        nc.setncattr("history", first)
+    through_netcdf = []
+    write_nc = io.RunWriter._write_nc
+    monkeypatch.setattr(io.RunWriter, "_write_nc",
+                        lambda self, *a: through_netcdf.append(1) or write_nc(self, *a))
+    more = [make_record(rng) for _ in range(6)]
+    with io.RunWriter(path, params, static, resume=True) as w:
+        for i, rec in enumerate(more):
+            w.append(0.04 + 0.01 * i, rec, make_checkpoint(rng, 4 + i))
+            if i % 2:
+                w.flush()
+    assert len(through_netcdf) == (0 if created == "ascii" else 2)
+    with netCDF4.Dataset(path) as nc:
+        history = nc.getncattr("history")
+        assert isinstance(history, str)
+        assert nc["phi"].chunking()[0] == 2
+    lines = history.splitlines()
+    assert lines[0] == first
+    assert len(lines) == 2
+    assert "resumed" in lines[1]
+    with io.open_run(path) as ds:
+        assert ds.attrs["history"] == history
+        np.testing.assert_array_equal(ds.x.values, [rec["x"] for rec in records + more])
+    assert io.read_checkpoint(path)[1]["step"] == 9
+
+
 def test_files_that_are_not_runs_are_refused_by_name(tmp_path, params, rng):
     text = tmp_path / "text.nc"
     text.write_text("hello")

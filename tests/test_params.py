@@ -142,7 +142,8 @@ def test_attrs_round_trip_through_netcdf(tmp_path):
 
 def test_files_of_older_versions_read_as_they_were_computed():
     """A file without lag_interval (before the multirate lag) read as u^d after every
-    step; one without lag_tol (before the adaptive lag intervals) as fixed intervals."""
+    step; one without lag_tol (before the adaptive lag intervals) as fixed intervals;
+    one without disturbance_rule with the head's rule radon7 in u^d."""
     attrs = Params(**BASE).to_attrs()
     del attrs["lag_tol"]
     p = Params.from_attrs(attrs)
@@ -152,6 +153,14 @@ def test_files_of_older_versions_read_as_they_were_computed():
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ParameterError, match="lag_tol"):
             Params(**BASE, lag_tol=bad)
+    # before disturbance_rule, u^d took the head's own rule
+    assert Params(**BASE).disturbance_rule == "strang3"
+    assert Params.from_attrs(Params(**BASE).to_attrs()).disturbance_rule == "strang3"
+    del attrs["disturbance_rule"]
+    assert Params.from_attrs(attrs).disturbance_rule == "radon7"
+    for bad in ("gauss", "", 3):
+        with pytest.raises(ParameterError, match="disturbance_rule"):
+            Params(**BASE, disturbance_rule=bad)
 
 
 def test_replace_validates():

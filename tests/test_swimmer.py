@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from sperm import Params
+from sperm.hydro import slender
 from sperm.simulation import Simulation, project_tip
 from sperm.steppers import SCHEMES, Stepper, get_scheme
 from sperm.swimmer import Swimmer, bending_energy, energy_weight, rotation
@@ -409,7 +410,6 @@ def test_banded_system_matches_a_dense_solve():
     sol = sw.solve(phi, n_plus, n_minus, np.zeros(3), u)
     # residual of the tangential and normal balances (Eqs. (eq:tanbal), (eq:norbal))
     from sperm import flagellum
-    from sperm.hydro import slender
 
     d1, d2 = flagellum.d_ds, flagellum.d2_ds2
     T, N, pdot = sol.tension, sol.normal_force, sol.phi_dot
@@ -562,6 +562,31 @@ def test_fine_head_mesh_starts_and_steps_with_a_coarse_flagellum():
     assert abs(float(ds.phi.values[-1, -1] - ds.phi.values[0, -1])) < 0.1
 
 
+def test_disturbance_rule_converges_with_its_degree():
+    """u^d at a beating shape (Nf = 101, Nh = 320) with the head's single layer at the
+    flagellum by rules of degree 1, 2, 5 against degree 8 (dunavant16, the converged
+    reference): the errors fall with the degree, the default strang3 within 1e-4 of
+    max |u^d| and radon7 (the head's rule) within 2e-6; the near elements take the
+    near rules whatever the regular rule (docs/model.md §7.4)."""
+    p = Params(Sp=4, mu_a=5820, perturbation=0.0)
+    sw = Swimmer(p)
+    s = sw.s
+    phi = project_tip(0.6 * np.sin(2 * np.pi * s - 0.4) * s)
+    n_pm = p.n0 * np.ones(sw.nf)
+    sol = sw.solve(phi, n_pm, n_pm, np.zeros(3), np.zeros((sw.nf, 3)))
+    f_head = sw.head_traction(sol)
+    u_flagellum = slender.nonlocal_operator(sol.x, sol.phi, sol.f_flagellum)
+    xb = sw._body_points(sol)
+    u = {rule: u_flagellum + sw.head.single_layer(xb, f_head, rule=rule) @ sol.rotation.T
+         for rule in ("centroid", "strang3", "radon7", "dunavant16")}
+    np.testing.assert_array_equal(sw.disturbance(sol, f_head), u["strang3"])  # the default
+    scale = np.abs(u["dunavant16"]).max()
+    err = {rule: np.abs(u[rule] - u["dunavant16"]).max() / scale for rule in u}
+    assert err["centroid"] > err["strang3"] > err["radon7"]
+    assert err["strang3"] < 1e-4, err
+    assert err["radon7"] < 2e-6, err
+
+
 # -- the compiled rows of the step (issue 13) against the package's primitives ----------
 def test_compiled_frame_is_the_flagellum_frame(rng):
     """swimmer._frame's phi_s, t, n, x are sperm.flagellum's d_ds, tangent, normal, shape."""
@@ -708,6 +733,48 @@ def test_rate_solves_the_system_of_its_state(rng, base, border_lag):
     for field in ("x", "t", "n", "phi_s", "tension", "normal_force", "phi_dot", "v_t0", "v_n0",
                   "base_velocity", "f_flagellum"):
         np.testing.assert_array_equal(getattr(got, field), getattr(want, field), err_msg=field)
+
+
+def test_band_lu_is_lapacks_dgbtrf(rng):
+    """swimmer._band_lu (LAPACK's dgbtf2 compiled, which dgbtrf calls at these bandwidths)
+    gives dgbtrf's pivots and its factors to round-off (on the AMD EPYC of 2026-12-23 to
+    the last bit; a BLAS may fuse dger's multiply-adds), for the swimmer's own banded
+    matrix and for random banded ones with row interchanges (square, one column, fewer
+    columns than the band), and LAPACK's info for a zero pivot (docs/model.md §7.2)."""
+    from scipy.linalg import lapack
+
+    from sperm.swimmer import _band_lu, _banded_system
+
+    sw = Swimmer(FREE)
+    phi = project_tip(0.4 * np.sin(3.0 * sw.s))
+    p = sw.params
+    n_pm = FREE.n0 * np.ones(sw.nf)
+    assembled = _banded_system(phi, np.zeros(3), n_pm, n_pm, sw.mu_a, p.zeta, 1e-3, sw.scale,
+                               sw._d1.weights, sw._d2.weights, *sw._drag, p.Sp**4, p.mu,
+                               sw._flat_src, sw._flat_dst, sw._n_rows)
+    cases = []
+    for n, kl, ku in ((60, sw._l, sw._u), (9, 3, 2), (1, 2, 2), (4, 6, 7)):
+        ab = np.zeros((2 * kl + ku + 1, n), order="F")
+        ab[kl:] = rng.normal(size=(kl + ku + 1, n))
+        cases.append((ab, kl, ku))
+    singular = cases[1][0].copy(order="F")
+    singular[3 + 2 :, 0] = 0.0  # A[r, 0] = ab[kl + ku + r, 0]: column 0 of A is zero, info 1
+    cases.append((singular, 3, 2))
+    sys_ = sw.system(phi, n_pm, n_pm, np.zeros(3), gamma=1e-3)
+    for ab, kl, ku in cases:
+        lu_ref, piv_ref, info_ref = lapack.dgbtrf(ab.copy(order="F"), kl, ku)
+        lu, piv = ab.copy(order="F"), np.empty(ab.shape[1], dtype=np.int32)
+        info = _band_lu(lu, kl, ku, piv)
+        assert info == info_ref
+        np.testing.assert_array_equal(piv, piv_ref)
+        np.testing.assert_allclose(lu, lu_ref, rtol=0, atol=1e-14 * np.abs(lu_ref).max())
+    assert info_ref == 1  # the singular case, the last
+    assert any(np.any(lapack.dgbtrf(ab.copy(order="F"), kl, ku)[1] != np.arange(ab.shape[1]))
+               for ab, kl, ku in cases[:-1])
+    # the swimmer's system: its factors are dgbtrf's of the assembled matrix
+    lu_ref, piv_ref, _ = lapack.dgbtrf(assembled[4].copy(order="F"), sw._l, sw._u)
+    np.testing.assert_array_equal(sys_.piv, piv_ref)
+    np.testing.assert_allclose(sys_.lu, lu_ref, rtol=0, atol=1e-14 * np.abs(lu_ref).max())
 
 
 def test_band_solve_is_lapacks_dgbtrs(rng):

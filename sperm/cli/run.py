@@ -68,6 +68,8 @@ CHOICE_OPTIONS = (
     ("--base", "base", "free (swimming cell) or clamped (tethered filament)"),
     ("--hydrodynamics", "hydrodynamics", "nonlocal or local (resistive force theory)"),
     ("--scheme", "scheme", "time-stepping scheme (sperm.steppers)"),
+    ("--disturbance-rule", "disturbance_rule", "triangle rule of the head's single layer at "
+     "the flagellum in u^d (flowviz.quadrature.RULE_DEGREES)"),
 )
 
 

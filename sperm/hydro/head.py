@@ -113,6 +113,7 @@ class HeadModel:
         self.layer = SingleLayer(self.vertices, self.triangles, HEAD_RULE,
                                  self.semi_axes if self.curved else None)
         self.rule = self.layer.rule
+        self._layers: dict[str, SingleLayer] = {}
         self.head_rule = self.rule + CURVED_SUFFIX if self.curved else self.rule
         self.centroids = self.layer.element_centroids
         self.areas = self.layer.areas
@@ -210,16 +211,31 @@ class HeadModel:
             force_torque[3:, k] = self.net_torque(tractions[k], p)
         return UnitResponses(tractions, force_torque, p)
 
-    def single_layer(self, targets, tractions, parallel: bool = True) -> np.ndarray:
+    def single_layer(self, targets, tractions, parallel: bool = True,
+                     rule: str | None = None) -> np.ndarray:
         """int_head G(x - y) f(y) dS(y) at body-frame targets (M, 3), no 1/(8 pi mu).
 
         Accurate on the surface (collocation points, edges, vertices including the
         junction), near it and far from it: flowviz.single_layer.SingleLayer.evaluate,
         the package's one near-surface single layer (docs/model.md section 3.5);
-        ``parallel=False`` for the serial kernel inside a time step.
+        ``parallel=False`` for the serial kernel inside a time step. ``rule`` names
+        the regular rule of the elements that are not near a target (default
+        :attr:`rule`; the swimmer's u^d takes Params.disturbance_rule, docs §7.4);
+        the layer of each rule is built once.
         """
         f = self._field("tractions", tractions)
-        return self.layer.evaluate(targets, f, parallel=parallel)
+        return self._layer(self.rule if rule is None else rule).evaluate(targets, f,
+                                                                         parallel=parallel)
+
+    def _layer(self, rule: str) -> SingleLayer:
+        """The SingleLayer of this mesh with regular rule ``rule`` (:attr:`layer` for
+        :attr:`rule`), built on first use."""
+        if rule == self.rule:
+            return self.layer
+        if rule not in self._layers:
+            self._layers[rule] = SingleLayer(self.vertices, self.triangles, rule,
+                                             self.semi_axes if self.curved else None)
+        return self._layers[rule]
 
 
 def head_resistance(semi_axes, n_triangles: int, curved: bool = True) -> np.ndarray:
