@@ -34,7 +34,7 @@ DT_DEFAULT = 2e-3
 #: default regular triangle rule (flowviz.quadrature.triangle_rule) of the head's single
 #: layer at the flagellum in the time step's disturbance velocity u^d (docs/model.md §7.4):
 #: 3 points of degree 2 instead of HEAD_RULE's 7, within 4e-5 of max |u^d| of it at a
-#: beating shape, and a step 10 % cheaper
+#: beating shape; a beat 3-7 % cheaper (measured side by side)
 DISTURBANCE_RULE_DEFAULT = "strang3"
 #: default steps dt between records: a record every 0.02 tau0, about 150 per beat
 SAVE_EVERY_DEFAULT = 10
