@@ -19,7 +19,9 @@ the serial Stokeslet kernel's pairs per second from flowviz.base.kernels):
 
 ``--beats N`` also times N beats of three cases at the given resolution and the
 default adaptive steps (docs/model.md §8.6), each after its transient from rest
-(records in memory; ``--run-file`` writes them to a run file, as a sweep does):
+(records in memory; ``--run-file`` writes them to a run file, as a sweep does;
+``--concurrent`` runs each case in 2 processes at once, as a sweep's 2 workers share
+the machine, instead of alone):
 Sp = 4 at mu_a = 5820 (mode 1), Sp = 4 at 11928 (mode 2) and Sp = 8 at 4000. It
 prints seconds, accepted and rejected steps and evaluations of u^d per beat, and the
 projected wall time of a 12 Sp x 15 mu_a x 20-beat map on 2 workers. ``--tol``, ``--dt``,
@@ -119,54 +121,87 @@ PERIOD_WINDOW = 8.0
 MAP_SHAPE = (12, 15, 20)
 
 
+def _time_case(sp: float, mu_a: float, transient: float, nf: int, nh: int, beats: float,
+               output, fields: dict, barrier=None):
+    """One case of :func:`bench_beats`: its transient and period window (untimed), then
+    ``beats`` beats timed (after ``barrier``, if given, so that concurrent copies time
+    the same stretch). Returns (period, wall, accepted, rejected, u^d evaluations) or
+    the error's message."""
+    from sperm.analysis import analyze
+
+    p = Params(Sp=sp, mu_a=mu_a, Nf=nf, Nh=nh, **fields)
+    sim = Simulation(p, output=output, progress=False)
+    try:
+        sim.run(transient)
+        ds = sim.run(transient + PERIOD_WINDOW)  # the period, from two or more beats
+        period = float(analyze(ds, transient=transient)["period"])
+        if not np.isfinite(period):
+            return f"not oscillating by t = {transient + PERIOD_WINDOW:g}"
+        steps, rejected = sim.step_count, sim.stepper.n_rejected
+        evaluations = sim.stepper.n_lag_evaluations
+        if barrier is not None:
+            barrier.wait()
+        start = time.perf_counter()
+        sim.run(sim.time + beats * period)
+    except SimulationError as err:
+        return str(err)
+    wall = time.perf_counter() - start
+    return (period, wall, sim.step_count - steps, sim.stepper.n_rejected - rejected,
+            sim.stepper.n_lag_evaluations - evaluations)
+
+
 def bench_beats(nf: int, nh: int, beats: float, workers: int = 2, run_file: bool = False,
-                **fields) -> None:
+                concurrent: bool = False, **fields) -> None:
     """Seconds and steps per beat of BEAT_CASES at the defaults (docs/model.md §8.6).
 
     Each case runs from rest through its transient (untimed), then ``beats`` beats
     of its own period (timed); the period is the analysis' own (sperm.analysis).
     The projected wall time is that of a map of MAP_SHAPE (Sp x mu_a x beats, the
-    transients not counted) at this case's cost per beat on ``workers`` workers.
-    The records are kept in memory, or with ``run_file`` written to a run file in a
-    temporary directory, as a sweep writes them (its compression and flushes; each
-    ``run`` call reopens the file, which copies it once for its shadow).
+    transients not counted) at this case's cost per beat on ``workers`` workers:
+    measured alone, the other cores idle, or with ``concurrent`` in ``workers``
+    processes at once, as a sweep's workers share the machine (its caches and memory),
+    their mean per beat. The records are kept in memory, or with ``run_file`` written to
+    a run file in a temporary directory, as a sweep writes them (its compression and
+    flushes; each ``run`` call reopens the file, which copies it once for its shadow).
     """
     import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import Manager, get_context
     from pathlib import Path
-
-    from sperm.analysis import analyze
 
     n_sp, n_mu, n_beats = MAP_SHAPE
     where = "with a run file" if run_file else "records in memory"
+    if concurrent:
+        where += f", {workers} at once"
     scratch = tempfile.TemporaryDirectory() if run_file else None
+
+    def output(sp, mu_a, k):
+        return None if scratch is None else Path(scratch.name) / f"Sp{sp:g}_{mu_a:g}_{k}.nc"
+
     for label, sp, mu_a, transient in BEAT_CASES:
-        p = Params(Sp=sp, mu_a=mu_a, Nf=nf, Nh=nh, **fields)
-        output = None if scratch is None else Path(scratch.name) / f"Sp{sp:g}_{mu_a:g}.nc"
-        sim = Simulation(p, output=output, progress=False)
-        try:
-            sim.run(transient)
-            ds = sim.run(transient + PERIOD_WINDOW)  # the period, from two or more beats
-            period = float(analyze(ds, transient=transient)["period"])
-            if not np.isfinite(period):
-                print(f"  {label}: not oscillating by t = {transient + PERIOD_WINDOW:g}")
-                continue
-            steps, rejected = sim.step_count, sim.stepper.n_rejected
-            evaluations = sim.stepper.n_lag_evaluations
-            start = time.perf_counter()
-            sim.run(sim.time + beats * period)
-        except SimulationError as err:
-            print(f"  {label}: {err}")
+        if concurrent:
+            with Manager() as manager, ProcessPoolExecutor(
+                    workers, mp_context=get_context("spawn")) as pool:
+                barrier = manager.Barrier(workers)
+                results = list(pool.map(
+                    _time_case, *zip(*[(sp, mu_a, transient, nf, nh, beats,
+                                        output(sp, mu_a, k), fields, barrier)
+                                       for k in range(workers)], strict=True)))
+        else:
+            results = [_time_case(sp, mu_a, transient, nf, nh, beats, output(sp, mu_a, 0),
+                                  fields)]
+        errors = [r for r in results if isinstance(r, str)]
+        if errors:
+            print(f"  {label}: {errors[0]}")
             continue
-        wall = time.perf_counter() - start
-        n_acc = (sim.step_count - steps) / beats
-        n_rej = (sim.stepper.n_rejected - rejected) / beats
-        n_lag = (sim.stepper.n_lag_evaluations - evaluations) / beats
-        per_beat = wall / beats
-        projected = n_sp * n_mu * n_beats * per_beat / workers
-        print(f"  {label} (mu_a = {mu_a:g}, period {period:.3f}): {per_beat:.2f} s per beat "
+        period = results[0][0]
+        wall, n_acc, n_rej, n_lag = (np.mean([r[i] for r in results]) / beats
+                                     for i in range(1, 5))
+        projected = n_sp * n_mu * n_beats * wall / workers
+        print(f"  {label} (mu_a = {mu_a:g}, period {period:.3f}): {wall:.2f} s per beat "
               f"({where}), {n_acc:.0f} steps + {n_rej:.0f} rejected and {n_lag:.0f} u^d "
               f"evaluations per beat, "
-              f"{1e3 * wall / ((n_acc + n_rej) * beats):.3f} ms per solve; a "
+              f"{1e3 * wall / (n_acc + n_rej):.3f} ms per solve; a "
               f"{n_sp} x {n_mu} x {n_beats}-beat map: {projected / 3600:.2f} h on {workers} "
               f"workers")
     if scratch is not None:
@@ -191,6 +226,9 @@ def main() -> None:
                         help="Params.save_every of --beats")
     parser.add_argument("--run-file", action="store_true",
                         help="--beats write their records to a run file, as a sweep does")
+    parser.add_argument("--concurrent", action="store_true",
+                        help="--beats run each case in 2 processes at once, as a sweep's 2 "
+                        "workers share the machine")
     args = parser.parse_args()
     for nf, nh in zip(args.nf, args.nh, strict=True):
         bench(nf, nh, args.steps)
@@ -200,7 +238,8 @@ def main() -> None:
                                         ("lag_interval", args.lag_interval),
                                         ("lag_tol", args.lag_tol),
                                         ("save_every", args.save_every)) if v is not None}
-            bench_beats(nf, nh, args.beats, run_file=args.run_file, **fields)
+            bench_beats(nf, nh, args.beats, run_file=args.run_file,
+                        concurrent=args.concurrent, **fields)
 
 
 if __name__ == "__main__":
