@@ -28,16 +28,17 @@ BASE_CONDITIONS = ("free", "clamped")
 TOL_DEFAULT = 4e-4
 #: default time-stepping scheme and largest step (units tau0): SBDF3 at a cap of 2e-3
 #: takes 1.5-2x fewer steps than SBDF2 at 1e-3, at the same or better accuracy
-#: (docs/model.md §8.7, seventh pass)
+#: (docs/model.md §8.7, seventh pass); the cap raised to 2.5e-3 takes 8-20 % fewer again,
+#: within 0.27 % of tol / 10 at eight points of the map (§8.7, 2026-12-23)
 SCHEME_DEFAULT = "sbdf3"
-DT_DEFAULT = 2e-3
+DT_DEFAULT = 2.5e-3
 #: default regular triangle rule (flowviz.quadrature.triangle_rule) of the head's single
 #: layer at the flagellum in the time step's disturbance velocity u^d (docs/model.md §7.4):
 #: 3 points of degree 2 instead of HEAD_RULE's 7, within 4e-5 of max |u^d| of it at a
 #: beating shape; a beat 3-7 % cheaper (measured side by side)
 DISTURBANCE_RULE_DEFAULT = "strang3"
 #: default steps dt between records: a record every 0.02 tau0, about 150 per beat
-SAVE_EVERY_DEFAULT = 10
+SAVE_EVERY_DEFAULT = 8
 #: default largest time between evaluations of the disturbance velocity u^d (units
 #: tau0): the multirate lag of docs/model.md §8.7 (0 evaluates it after every step)
 LAG_INTERVAL_DEFAULT = 1e-2
@@ -105,7 +106,7 @@ class Params:
         Head boundary elements, one of HEAD_MESH_SIZES. Default 320.
     dt : float
         Time step in units of tau0, in (0, 0.1]: the step (tol = 0) or the
-        largest step (tol > 0). Default DT_DEFAULT = 2e-3.
+        largest step (tol > 0). Default DT_DEFAULT = 2.5e-3.
     tol : float
         Local error tolerance of the adaptive steps (docs/model.md §8.6), in
         [0, 0.1]; 0 for fixed steps dt. Default TOL_DEFAULT.
@@ -123,7 +124,7 @@ class Params:
         Default LAG_TOL_DEFAULT.
     save_every : int
         Records are saved every save_every * dt of time (every save_every
-        steps when tol = 0), >= 1. Default SAVE_EVERY_DEFAULT = 10 (with dt
+        steps when tol = 0), >= 1. Default SAVE_EVERY_DEFAULT = 8 (with dt
         = DT_DEFAULT, a record every 0.02 tau0).
     base : str
         "free" (swimming cell with head) or "clamped" (tethered filament, no

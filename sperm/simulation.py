@@ -613,7 +613,7 @@ def simulate(params: Params, t_end: float, output: str | Path | None = None, **k
     into a run file:
 
     >>> import sperm, tempfile, pathlib
-    >>> p = sperm.Params(Sp=5, mu_a=8000, Nf=21, Nh=80, save_every=5)
+    >>> p = sperm.Params(Sp=5, mu_a=8000, Nf=21, Nh=80, save_every=4)
     >>> ds = sperm.simulate(p, t_end=0.05, progress=False)
     >>> dict(ds.phi.sizes), dict(ds.f_head.sizes)
     ({'time': 6, 's': 21}, {'time': 6, 'element': 80, 'xyz': 3})

@@ -221,7 +221,8 @@ def test_records_follow_the_contract_and_the_file_matches_memory(tmp_path):
 
 @pytest.mark.parametrize("tol", [0.0, 1e-4])
 def test_checkpoint_continues_exactly(tol):
-    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=5, perturbation=0.1, tol=tol)
+    # records every 4 dt = 0.01: 0.03, where the first run stops, is a save time
+    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=4, perturbation=0.1, tol=tol)
     whole = Simulation(p, progress=False)
     full = whole.run(0.06)
     first = Simulation(p, progress=False)
@@ -265,7 +266,7 @@ def test_a_checkpoint_without_border_sums_continues_as_it_was_computed(monkeypat
     does not use them."""
     import sperm.simulation as simulation
 
-    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=5, perturbation=0.1, tol=1e-4)
+    p = Params(Sp=4, mu_a=5820, Nf=21, Nh=80, save_every=4, perturbation=0.1, tol=1e-4)
     monkeypatch.setattr(simulation, "BORDER_LAG", False)
     whole = Simulation(p, progress=False)
     whole.run(0.06)
