@@ -746,13 +746,14 @@ def _set_text_attribute(location, name: str, value: str) -> None:
     import h5py
 
     text = value.encode("ascii")
+    size = max(len(text), 1)  # HDF5 has no string type of size 0
     string = h5py.h5t.C_S1.copy()
-    string.set_size(max(len(text), 1))
+    string.set_size(size)
     key = name.encode("ascii")
     if h5py.h5a.exists(location, key):
         h5py.h5a.delete(location, key)
     attr = h5py.h5a.create(location, key, string, h5py.h5s.create(h5py.h5s.SCALAR))
-    attr.write(np.array(text, dtype=f"S{max(len(text), 1)}"), mtype=string)
+    attr.write(np.array(text, dtype=f"S{size}"), mtype=string)
 
 
 def _extend(dataset, stop: int) -> None:

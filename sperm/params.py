@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 from flowviz.base import checks
-from flowviz.quadrature import HEAD_RULE, RULE_DEGREES
 
 #: Head mesh sizes offered: an icosahedron subdivided k = 1..4 times.
 HEAD_MESH_SIZES = (80, 320, 1280, 5120)
@@ -256,6 +255,9 @@ class Params:
         checks.choice("hydrodynamics", self.hydrodynamics, HYDRODYNAMICS, error=ParameterError)
         if not isinstance(self.scheme, str) or not self.scheme:
             raise ParameterError(f"scheme = {self.scheme!r} must be a scheme name")
+        # imported here: flowviz.quadrature brings numba, which `import sperm` need not load
+        from flowviz.quadrature import RULE_DEGREES
+
         checks.choice("disturbance_rule", self.disturbance_rule, tuple(RULE_DEGREES),
                       error=ParameterError)
         self._validate_ramp()
@@ -408,6 +410,8 @@ class Params:
         if "lag_interval" in data and "lag_tol" not in data:
             data["lag_tol"] = 0.0  # a file written before the adaptive lag intervals
         if "tol" in data and "disturbance_rule" not in data:
+            from flowviz.quadrature import HEAD_RULE
+
             data["disturbance_rule"] = HEAD_RULE  # a file written before the field
         return cls.from_dict(data)
 

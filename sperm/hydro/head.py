@@ -113,7 +113,8 @@ class HeadModel:
         self.layer = SingleLayer(self.vertices, self.triangles, HEAD_RULE,
                                  self.semi_axes if self.curved else None)
         self.rule = self.layer.rule
-        self._layers: dict[str, SingleLayer] = {}
+        #: the mesh's SingleLayer for each regular rule asked for (:meth:`single_layer`)
+        self._layers = {self.rule: self.layer}
         self.head_rule = self.rule + CURVED_SUFFIX if self.curved else self.rule
         self.centroids = self.layer.element_centroids
         self.areas = self.layer.areas
@@ -228,10 +229,7 @@ class HeadModel:
                                                                          parallel=parallel)
 
     def _layer(self, rule: str) -> SingleLayer:
-        """The SingleLayer of this mesh with regular rule ``rule`` (:attr:`layer` for
-        :attr:`rule`), built on first use."""
-        if rule == self.rule:
-            return self.layer
+        """The SingleLayer of this mesh with regular rule ``rule``, built on first use."""
         if rule not in self._layers:
             self._layers[rule] = SingleLayer(self.vertices, self.triangles, rule,
                                              self.semi_axes if self.curved else None)
