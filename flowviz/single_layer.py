@@ -24,13 +24,20 @@ from numba import njit
 from flowviz import quadrature as _quadrature
 from flowviz.base import checks
 from flowviz.base.kernels import (
+    _EXTENT_MAX,
     PAD,
     PackedPoints,
+    _abs_max,
+    _fill_forces,
+    _pack_segments,
     block_into,
     check_points,
+    double_exact,
     finish_block,
     kernel_frame,
     serial_and_parallel,
+    serial_segments_sum,
+    serial_sum,
     stokeslet_gradient_sum,
     stokeslet_gradient_sum_segments,
     stokeslet_matrix,
@@ -244,6 +251,71 @@ def _correction_loop(target_range):
 
 _CORRECTIONS = serial_and_parallel(_correction_loop)
 """_CORRECTIONS[parallel]: the compiled near-pair correction loop."""
+_NEAR_PAIRS_SERIAL, _CORRECTIONS_SERIAL = _NEAR_PAIRS[False], _CORRECTIONS[False]
+
+
+@njit(cache=True, error_model="numpy")
+def _velocity_serial(x, f, exact, out, centroids, edges, center, reach, near_factor,
+                     polar_factor, limit2, points, packed, weights, q, corners, mid_points,
+                     mid_weights, correction_points, correction_weights, s_nodes, s_weights,
+                     t_nodes, t_weights, axes):
+    """SingleLayer.evaluate's velocity in double precision, serial, in one compiled call
+    (the swimmer's u^d, docs/model.md §7.4): the same steps and primitives in the same
+    order, so the same numbers to the last bit. x (M, 3) targets and f (Nh, 3) tractions,
+    checked by the caller, all coordinates below 2^50 (kernel scale 1); ``exact`` the
+    double kernel (flowviz.base.kernels.double_exact); out (M, 3) receives u. The other
+    arguments are SingleLayer._serial_plan's."""
+    m, nh = x.shape[0], f.shape[0]
+    pair_target, pair_element, ratio = _NEAR_PAIRS_SERIAL(x, centroids, edges, center, reach,
+                                                          near_factor)
+    polar = ratio < polar_factor
+    on_surface = _on_surface_loop(x, points, q, pair_target, pair_element, polar, limit2)
+    s = packed.copy()
+    _fill_forces(s, _element_sources(f, weights, q))
+    n_regular = m - np.count_nonzero(on_surface)
+    if n_regular == m:
+        serial_sum(x, s, out, exact)
+    else:  # targets on the surface take the rules of their far elements instead
+        regular = np.empty(n_regular, np.int64)
+        k = 0
+        for i in range(m):
+            if not on_surface[i]:
+                regular[k] = i
+                k += 1
+        u = np.empty((n_regular, 3))
+        serial_sum(x[regular], s, u, exact)
+        out[:] = 0.0
+        for k in range(n_regular):
+            out[regular[k]] = u[k]
+    if pair_target.size == 0:
+        return
+    by_element = _mid_by_element(pair_target, pair_element, polar, on_surface, m, nh)
+    if by_element.any():  # SingleLayer._add_mid_corrections
+        n_per = correction_weights.shape[1]
+        forces = np.empty((nh * n_per, 3))
+        for e in range(nh):
+            for k in range(n_per):
+                for a in range(3):
+                    forces[e * n_per + k, a] = correction_weights[e, k] * f[e, a]
+        b, packed_offsets = _pack_segments(correction_points, forces,
+                                           n_per * np.arange(nh + 1), _PAD_DOUBLE,
+                                           np.zeros(3), 1.0)
+        pairs = np.nonzero(by_element)[0]
+        u = np.zeros((pairs.size, 3))
+        serial_segments_sum(x[pair_target[pairs]], b, packed_offsets, pair_element[pairs], u,
+                            exact)
+        for k in range(pairs.size):
+            out[pair_target[pairs[k]]] += u[k]
+    starts = _group_starts(pair_target)  # SingleLayer._add_corrections
+    targets = pair_target[starts[:-1]]
+    t = x[targets]
+    velocity = np.empty((targets.size, 3))
+    _CORRECTIONS_SERIAL(False, x, t, targets, starts, pair_element, polar, by_element,
+                        on_surface, f, corners, points, weights, mid_points, mid_weights,
+                        s_nodes, s_weights, t_nodes, t_weights, np.zeros(3), 1.0, False,
+                        velocity, np.empty((0, 3, 3)), axes)
+    for k in range(targets.size):
+        out[targets[k]] += velocity[k]
 
 
 class SingleLayer:
@@ -330,6 +402,7 @@ class SingleLayer:
             np.concatenate([self._mid_weights.reshape(nh, -1), -self.weights.reshape(nh, -1)],
                            axis=1),
         )
+        self._correction_points = np.ascontiguousarray(self._mid_correction[0].reshape(-1, 3))
         # no centroid is near a target farther than _reach from _center
         self._center = self.centroids.mean(axis=0)
         self._reach = float(np.linalg.norm(self.centroids - self._center, axis=1).max()
@@ -431,6 +504,10 @@ class SingleLayer:
         checks.precision(precision)
         if not isinstance(parallel, bool | np.bool_):
             raise ValueError(f"parallel must be True or False, got {parallel!r}")
+        if not (gradient or parallel) and precision == "double" and _abs_max(x) <= _EXTENT_MAX:
+            out = np.empty((x.shape[0], 3))
+            _velocity_serial(x, f, double_exact(), out, *self.serial_plan())
+            return out
         kernel = functools.partial(stokeslet_gradient_sum if gradient else stokeslet_sum,
                                    precision=precision)
         segments_kernel = functools.partial(
@@ -464,6 +541,19 @@ class SingleLayer:
         self._add_corrections(x, f, pair_target, pair_element, polar, on_surface, by_element,
                               gradient, precision, bool(parallel), out)
         return out
+
+    def serial_plan(self) -> tuple:
+        """The mesh's arguments of the compiled serial velocity (_velocity_serial, after
+        x, f, exact, out): geometry, packed regular points, rules, and the rule
+        constants of flowviz.quadrature read now (as `evaluate` reads them per call)."""
+        s_nodes, s_weights = _gauss(_quadrature.N_ANGULAR)
+        t_nodes, t_weights = _gauss(_quadrature.N_RADIAL)
+        limit = _quadrature.ON_SURFACE * float(self.edges.min())
+        return (self.centroids, self.edges, self._center, self._reach,
+                float(_quadrature.NEAR_FACTOR), float(_quadrature.POLAR_FACTOR), limit * limit,
+                self.points, self._packed_points.packed, self.weights, self._q, self._corners,
+                self._mid_points, self._mid_weights, self._correction_points,
+                self._mid_correction[1], s_nodes, s_weights, t_nodes, t_weights, self._axes)
 
     def __call__(self, targets, tractions, parallel: bool = True) -> np.ndarray:
         """The velocity u at targets (M, 3), an (M, 3) array: ``evaluate(targets, tractions)``."""

@@ -30,11 +30,20 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from flowviz.base.kernels import double_exact
 from flowviz.quadrature import HEAD_RULE, SingleLayer
+from flowviz.single_layer import _velocity_serial
 from sperm import dynein, flagellum
 from sperm.flagellum import apply_stencil
 from sperm.hydro import slender
-from sperm.hydro.coupling import HeadCoupling, JunctionRule, _border_weights, ez_cross
+from sperm.hydro.coupling import (
+    HeadCoupling,
+    JunctionRule,
+    _body_points,
+    _border_weights,
+    ez_cross,
+)
+from sperm.hydro.slender import _nonlocal_core
 from sperm.params import Params
 
 __all__ = ["Solution", "Swimmer", "System", "bending_energy", "energy_weight", "rotation"]
@@ -553,6 +562,24 @@ def _rate_core(phi, x0, n_plus, n_minus, mu_a, zeta, h, scale, d1w, d2w, xp, xn,
 
 
 @njit(cache=True)
+def _disturbance_core(x, phi, f, w, self_sum, d1w, exact, x0, R, f_head_body, junction,
+                      plan):
+    """u^d = K[f_f] + H[f_h] (Nf, 3), lab frame, of a free swimmer in one compiled call
+    (:meth:`Swimmer.disturbance`, docs/model.md §7.4): K by sperm.hydro.slender's
+    _nonlocal_core, H at the body-frame points R^T (x - x0) + x_junction by the head's
+    serial single layer (flowviz.single_layer._velocity_serial with the layer's
+    ``plan``, SingleLayer.serial_plan), rotated to the lab frame, H R^T."""
+    u = _nonlocal_core(x, phi, f, w, self_sum, d1w, exact)
+    xb = _body_points(x, x0, R, junction)
+    h = np.empty(xb.shape)
+    _velocity_serial(xb, f_head_body, exact, h, *plan)
+    for j in range(u.shape[0]):
+        for a in range(3):
+            u[j, a] += h[j, 0] * R[a, 0] + h[j, 1] * R[a, 1] + h[j, 2] * R[a, 2]
+    return u
+
+
+@njit(cache=True)
 def _inside_head(phi, x0, d1w, junction, axes):
     """Whether each flagellum node lies inside the head's spheroid (Swimmer.head_contact):
     x of :func:`_frame`, body frame R^T (x - x0) + x_junction with R = rotation(phi(0)),
@@ -676,6 +703,7 @@ class Swimmer:
         self.w = flagellum.s_weight(nf)
         self._d1 = flagellum.first_derivative(nf)
         self._d2 = flagellum.second_derivative(nf)
+        self._nonlocal_args = slender.nonlocal_args(nf)  # (w, S, D1 weights) of K
         # the no-flux Laplacian's three bands: row i has sub[i-1] n_{i-1} + diag[i] n_i
         # + sup[i] n_{i+1} (sperm.dynein.diffusion_operator)
         lap = dynein.diffusion_operator(nf).weights
@@ -951,16 +979,20 @@ class Swimmer:
 
         H by the head's single layer with Params.disturbance_rule as the regular rule of
         the elements not near a point (docs/model.md §7.4). Zero for hydrodynamics =
-        "local"; H = 0 for a clamped filament.
+        "local"; H = 0 for a clamped filament. One compiled call (:func:`_disturbance_core`;
+        f_head_body (Nh, 3) body frame, as :meth:`head_traction` gives it).
         """
         if not self.nonlocal_:
             return np.zeros((self.nf, 3))
-        u = slender.nonlocal_operator(sol.x, sol.phi, sol.f_flagellum)
-        if self.free:
-            xb = self._body_points(sol)
-            u = u + self.head.single_layer(xb, f_head_body, parallel=False,
-                                           rule=self.params.disturbance_rule) @ sol.rotation.T
-        return u
+        K = (sol.x, sol.phi, sol.f_flagellum, *self._nonlocal_args, double_exact())
+        if not self.free:
+            return _nonlocal_core(*K)
+        f_hb = np.ascontiguousarray(f_head_body, dtype=np.float64)
+        if f_hb.shape != (self.head.n_triangles, 3):
+            raise ValueError(f"f_head_body must have shape ({self.head.n_triangles}, 3), "
+                             f"got {f_hb.shape}")
+        return _disturbance_core(*K, sol.x0, sol.rotation, f_hb, self.junction,
+                                 self.head.layer_of(self.params.disturbance_rule).serial_plan())
 
     # -- the lagged quantity of the time step (docs/model.md §8.7) ---------------------
     @property

@@ -450,6 +450,43 @@ def test_both_double_kernels_match_the_reference(rng, fresh_choice, monkeypatch,
                 assert relative_error(u[i], ref) < TOLERANCE["double"], i
 
 
+@pytest.mark.parametrize("kernel", ["estimate", "exact"])
+def test_compiled_entry_points_are_the_serial_sums(rng, fresh_choice, monkeypatch, kernel):
+    """serial_sum, serial_sum3 and serial_segments_sum (the sums that compiled callers, the
+    swimmer's time step, run) give stokeslet_sum, stokeslet_sum3 and stokeslet_sum_segments
+    of the kernel that double_exact names (the same loops, to round-off), and numpy's."""
+    from flowviz.base.kernels import (
+        PAD,
+        Sources3,
+        _pack_segments,
+        _pack_sources,
+        double_exact,
+        serial_segments_sum,
+        serial_sum,
+        serial_sum3,
+    )
+
+    monkeypatch.setenv(fresh_choice.KERNEL_ENV, kernel)
+    assert double_exact() == (kernel == "exact")
+    x, y, f = random_problem(rng)
+    out = np.empty((x.shape[0], 3))
+    serial_sum(x, _pack_sources(y, f, PAD["double"]), out, double_exact())
+    np.testing.assert_allclose(out, stokeslet_sum(x, y, f, parallel=False), rtol=1e-14,
+                               atol=1e-14 * np.abs(out).max())
+    assert relative_error(out, reference_sum(x, y, f)) < TOLERANCE["double"]
+    fields = np.stack([f, rng.standard_normal(f.shape), rng.standard_normal(f.shape)])
+    out3 = np.zeros((3, x.shape[0], 3))
+    serial_sum3(x, Sources3(y, fields).packed, out3, double_exact())
+    np.testing.assert_allclose(out3, stokeslet_sum3(x, y, fields, parallel=False),
+                               rtol=1e-14, atol=1e-14 * np.abs(out3).max())
+    x, y, f, offsets = segmented_problem(rng)
+    b, packed = _pack_segments(y, f, offsets, PAD["double"], np.zeros(3), 1.0)
+    out = np.zeros((x.shape[0], 3))
+    serial_segments_sum(x, b, packed, np.arange(x.shape[0]), out, double_exact())
+    np.testing.assert_allclose(out, stokeslet_sum_segments(x, y, f, offsets, parallel=False),
+                               rtol=1e-14, atol=1e-14 * np.abs(out).max())
+
+
 def test_the_double_kernel_is_measured_once_and_cached(fresh_choice, monkeypatch):
     """No pin: measured (the faster, 'estimate' unless 'exact' is 5 % faster), written
     to the cache under this CPU's key; the next process reads the cache and measures

@@ -299,12 +299,19 @@ def head_layer(request):
     return SingleLayer(vertices, triangles, semi_axes=axes if request.param == "curved" else None)
 
 
-def test_evaluate_equals_the_dense_matrix(head_layer, rng):
+@pytest.mark.parametrize("kernel", ["estimate", "exact"])
+def test_evaluate_equals_the_dense_matrix(head_layer, rng, monkeypatch, kernel):
     """SingleLayer.evaluate (regular sum plus near-pair corrections) equals the dense
     matrix rows (near blocks by the pair rules) to 1e-12 relative per target: on the
     surface (centroids, which are regular quadrature points, vertices with both poles,
     edge midpoints), 1e-3 h .. 2.5 h above it, and far; for few near targets
-    (corrections target by target) and many (MID_RULE corrections element by element)."""
+    (corrections target by target) and many (MID_RULE corrections element by element);
+    by either double kernel. The serial evaluation is one compiled call
+    (_velocity_serial, the swimmer's u^d), the parallel one the Python orchestration of
+    the same primitives: they agree to round-off."""
+    from flowviz.base import kernels
+
+    monkeypatch.setattr(kernels, "_chosen", {"double": kernel})
     layer = head_layer
     v, tri = layer.vertices, layer.triangles
     f = rng.normal(size=(layer.n_triangles, 3))

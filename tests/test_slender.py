@@ -222,3 +222,10 @@ def test_bad_shapes_raise():
         slender.nonlocal_matrix(x[:-1], s)
     with pytest.raises(ValueError, match="phi"):
         slender.balance_projections(np.zeros((2, nf)), x)
+    # K is one compiled call without checks: its arguments are checked before it
+    bad = np.zeros((nf, 3))
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="f contains NaN"):
+        slender.nonlocal_operator(x, s, bad)
+    with pytest.raises(ValueError, match="x must be below 2\\^50"):
+        slender.nonlocal_operator(x + 2.0**51, s, np.ones((nf, 3)))

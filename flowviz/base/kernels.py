@@ -50,11 +50,15 @@ __all__ = [
     "block_into",
     "block_sum",
     "check_points",
+    "double_exact",
     "double_kernel",
     "finish_block",
     "kernel_frame",
     "measure_double_kernels",
     "serial_and_parallel",
+    "serial_segments_sum",
+    "serial_sum",
+    "serial_sum3",
     "stokeslet_gradient_sum",
     "stokeslet_gradient_sum_segments",
     "stokeslet_matrix",
@@ -786,6 +790,46 @@ _LOOPS = serial_and_parallel(_target_loops)
 """_LOOPS[parallel][(quantity, kernel)]: the compiled loops over targets; kernel is
 "single" or one of DOUBLE_KERNELS."""
 
+# the serial double loops by name, for the compiled entry points below
+_SUM_ESTIMATE, _SUM_EXACT = _LOOPS[False][("sum", "estimate")], _LOOPS[False][("sum", "exact")]
+_SUM3_ESTIMATE, _SUM3_EXACT = (_LOOPS[False][("sum3", "estimate")],
+                               _LOOPS[False][("sum3", "exact")])
+_SEGMENTS_ESTIMATE, _SEGMENTS_EXACT = (_LOOPS[False][("segments sum", "estimate")],
+                                       _LOOPS[False][("segments sum", "exact")])
+
+
+@njit(cache=True)
+def serial_sum(t, s, out, exact):
+    """The serial double-precision loop of :func:`stokeslet_sum` for compiled callers
+    (the swimmer's time step, docs/model.md §7.4): t (M, 3) targets and s (6, N')
+    sources packed by _pack_sources (PAD["double"]), unscaled (all coordinates below
+    2^50, as a swimmer's are); out (M, 3). ``exact`` picks the kernel
+    (:func:`double_exact`); the arguments are not checked."""
+    if exact:
+        _SUM_EXACT(t, s, out)
+    else:
+        _SUM_ESTIMATE(t, s, out)
+
+
+@njit(cache=True)
+def serial_sum3(t, s, out, exact):
+    """:func:`serial_sum` for :func:`stokeslet_sum3`: s (12, N') as Sources3 packs it,
+    out (3, M, 3) (zeroed by the caller)."""
+    if exact:
+        _SUM3_EXACT(t, s, out)
+    else:
+        _SUM3_ESTIMATE(t, s, out)
+
+
+@njit(cache=True)
+def serial_segments_sum(t, b, packed, segment, out, exact):
+    """:func:`serial_sum` for :func:`stokeslet_sum_segments`: b, packed from _pack_segments
+    (centre 0, scale 1), segment (M,) the targets' segments, out (M, 3)."""
+    if exact:
+        _SEGMENTS_EXACT(t, b, packed, segment, out)
+    else:
+        _SEGMENTS_ESTIMATE(t, b, packed, segment, out)
+
 # --------------------------------------------------------------------------------------
 # The double-precision kernel of this CPU
 # --------------------------------------------------------------------------------------
@@ -904,6 +948,11 @@ def double_kernel() -> str:
         pass  # a read-only home: measured again by the next process
     _chosen["double"] = name
     return name
+
+
+def double_exact() -> bool:
+    """Whether :func:`double_kernel` is "exact": the ``exact`` flag of :func:`serial_sum`."""
+    return double_kernel() == "exact"
 
 
 def _loop(quantity: str, precision: str, parallel: bool):

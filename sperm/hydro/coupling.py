@@ -20,13 +20,14 @@ import numpy as np
 from numba import njit
 
 from flowviz.base import checks
-from flowviz.base.kernels import Sources3, stokeslet_sum, stokeslet_sum3_packed
+from flowviz.base.kernels import PAD, Sources3, _pack_sources, double_exact, serial_sum, serial_sum3
 
 __all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule", "ez_cross"]
 
 #: first panel of the flagellum-to-head rule: Gauss points per sub-panel, grading levels
 JUNCTION_GAUSS = 4
 JUNCTION_LEVELS = 8
+_PAD = PAD["double"]  # the padding of the packed sources of the compiled sums
 
 
 def ez_cross(v: np.ndarray) -> np.ndarray:
@@ -124,8 +125,8 @@ class JunctionRule:
             The grid points with the trapezoid weights but the first panel's, then
             the first panel's Q graded Gauss points.
         """
-        sub = self.panel_split.T @ fb[:2]
-        return self.points(xb), np.concatenate([self.node_weight[:, None] * fb, sub])
+        fb = np.ascontiguousarray(fb, dtype=np.float64)
+        return self.points(xb), _rule_forces(fb, self.node_weight, self.panel_split)
 
     def points(self, xb: np.ndarray) -> np.ndarray:
         """The points of :meth:`sources`, (Nf + Q, 3): the nodes, then the first panel's."""
@@ -141,6 +142,60 @@ def _rule_points(xb, sigma):
     for j in range(q):
         for c in range(3):
             out[nf + j, c] = xb[0, c] + sigma[j] * (xb[1, c] - xb[0, c])
+    return out
+
+
+@njit(cache=True)
+def _rule_forces(fb, node_weight, panel_split):
+    """The forces of :meth:`JunctionRule.sources`, (Nf + Q, 3): node_weight_j fb_j, then
+    the first panel's split of fb_0 and fb_1 at its Q points."""
+    nf, q = fb.shape[0], panel_split.shape[1]
+    out = np.empty((nf + q, 3))
+    for j in range(nf):
+        for c in range(3):
+            out[j, c] = node_weight[j] * fb[j, c]
+    for j in range(q):
+        for c in range(3):
+            out[nf + j, c] = panel_split[0, j] * fb[0, c] + panel_split[1, j] * fb[1, c]
+    return out
+
+
+@njit(cache=True)
+def _to_body(v, R):
+    """Vectors v (N, 3) in the body frame, v R = (R^T v_j)_j."""
+    out = np.empty(v.shape)
+    for j in range(v.shape[0]):
+        for c in range(3):
+            out[j, c] = v[j, 0] * R[0, c] + v[j, 1] * R[1, c] + v[j, 2] * R[2, c]
+    return out
+
+
+@njit(cache=True)
+def _traction_core(x, x0, R, f, v_t0, v_n0, omega, junction, node_weight, panel_split,
+                   panel_sigma, collocation, spin, scale, a_inv, nonlocal_, exact):
+    """:meth:`HeadCoupling.traction` in one compiled call: the body-frame sources of
+    A_hf f_f (:meth:`JunctionRule.sources`), their Stokeslet sum at the collocation
+    points (flowviz.base.kernels.serial_sum, ``exact`` its double kernel; zero if not
+    ``nonlocal_``), the slip (:func:`_slip`) and the product with ``a_inv`` (A_hh^-1 or
+    its float32 copy); (Nh, 3), body frame. x, f (Nf, 3) lab frame, R = R(phi(0))."""
+    nh = collocation.shape[0]
+    incident = np.zeros((nh, 3))
+    if nonlocal_:
+        points = _rule_points(_body_points(x, x0, R, junction), panel_sigma)
+        forces = _rule_forces(_to_body(f, R), node_weight, panel_split)
+        serial_sum(collocation, _pack_sources(points, forces, _PAD), incident, exact)
+    u = _slip(scale, v_t0, v_n0, omega, spin, incident)
+    return _matvec(a_inv, u).reshape((nh, 3))
+
+
+@njit(cache=True)
+def _border_sums_core(x, x0, R, junction, panel_sigma, packed, exact):
+    """:meth:`HeadCoupling.border_sums` (A_hf nonlocal) in one compiled call: the rule's
+    points in the body frame and the three sums at the packed q_k sources
+    (flowviz.base.kernels.serial_sum3), (3, Nf + Q, 3)."""
+    points = _rule_points(_body_points(x, x0, R, junction), panel_sigma)
+    out = np.zeros((3, points.shape[0], 3))
+    serial_sum3(points, packed, out, exact)
     return out
 
 
@@ -254,8 +309,8 @@ class HeadCoupling:
         """
         if not self.nonlocal_:
             return np.zeros((3, x.shape[0] + self.rule.panel_sigma.shape[0], 3))
-        points = self.rule.points(_body_points(x, x0, R, self.junction))
-        return stokeslet_sum3_packed(points, self.q_sources, parallel=False)
+        return _border_sums_core(x, x0, R, self.junction, self.rule.panel_sigma,
+                                 self.q_sources.packed, double_exact())
 
     def border_weights(self, R, t, n, x, x0, s_weight) -> np.ndarray:
         """The weights g of the global force (along t(0), n(0)) and torque balances, docs §7.3.
@@ -298,12 +353,10 @@ class HeadCoupling:
         (the records) keeps the cell force- and torque-free to round-off.
         """
         a_inv = self.A_inv if checks.precision(precision) == "double" else self.A_inv32
-        if self.nonlocal_:
-            points, fb = self.rule.sources(self.body_points(sol), sol.f_flagellum @ sol.rotation)
-            incident = stokeslet_sum(self.collocation, points, fb, parallel=False)
-        else:
-            incident = np.zeros(self.collocation.shape)
-        u = _slip(float(self.scale), float(sol.v_t0), float(sol.v_n0), sol.omega, self.spin,
-                  incident)
-        return _matvec(a_inv, u).reshape(-1, 3)
+        rule = self.rule
+        return _traction_core(sol.x, sol.x0, sol.rotation, sol.f_flagellum, float(sol.v_t0),
+                              float(sol.v_n0), float(sol.omega), self.junction,
+                              rule.node_weight, rule.panel_split, rule.panel_sigma,
+                              self.collocation, self.spin, float(self.scale), a_inv,
+                              self.nonlocal_, double_exact())
 

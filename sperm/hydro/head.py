@@ -225,10 +225,10 @@ class HeadModel:
         the layer of each rule is built once.
         """
         f = self._field("tractions", tractions)
-        return self._layer(self.rule if rule is None else rule).evaluate(targets, f,
-                                                                         parallel=parallel)
+        return self.layer_of(self.rule if rule is None else rule).evaluate(targets, f,
+                                                                           parallel=parallel)
 
-    def _layer(self, rule: str) -> SingleLayer:
+    def layer_of(self, rule: str) -> SingleLayer:
         """The SingleLayer of this mesh with regular rule ``rule``, built on first use."""
         if rule not in self._layers:
             self._layers[rule] = SingleLayer(self.vertices, self.triangles, rule,

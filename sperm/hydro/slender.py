@@ -8,7 +8,7 @@ the fluid,
     K[f](s) = int_0^1 [ G(R) f(s') - (I + t t)(s) f(s) / |s - s'| ] ds',   R = x(s) - x(s'),
 
 where G(R) = (I + Rhat Rhat)/|R| is the Stokeslet of flowviz.base.kernels (the one
-implementation of the kernel, used here through stokeslet_sum / stokeslet_matrix).
+implementation of the kernel, used here through serial_sum / stokeslet_matrix).
 
 Discretisation of K (docs/model.md §6.2). With sigma = s' - s the integrand is
 g(s') = sign(sigma) J(s) + O(sigma), smooth on each side of s' = s, with the jump
@@ -35,9 +35,18 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from flowviz.base.kernels import stokeslet_matrix, stokeslet_sum
+from flowviz.base.kernels import (
+    _EXTENT_MAX,
+    PAD,
+    _pack_sources,
+    double_exact,
+    serial_sum,
+    stokeslet_matrix,
+)
 from sperm import flagellum
 from sperm.params import Params
+
+_PAD = PAD["double"]  # the padding of the packed sources of the compiled sums
 
 __all__ = [
     "balance_projections",
@@ -49,9 +58,11 @@ __all__ = [
 
 
 def _check_field(name: str, a: np.ndarray, nf: int) -> np.ndarray:
-    arr = np.asarray(a, dtype=np.float64)
+    arr = np.ascontiguousarray(a, dtype=np.float64)
     if arr.shape != (nf, 3):
         raise ValueError(f"{name} must have shape (Nf, 3) = ({nf}, 3), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinite values")
     return arr
 
 
@@ -145,22 +156,45 @@ def _self_and_end_terms(phi, f, self_sum, w, d1w, k):
         k[i, 2] += scale * fs2
 
 
+@njit(cache=True, error_model="numpy")
+def _nonlocal_core(x, phi, f, w, self_sum, d1w, exact):
+    """K[f] (Nf, 3) of :func:`nonlocal_operator` in one compiled call, arguments checked by
+    the caller: the Stokeslet sum of the point forces w_j f_j at the grid points by the
+    serial kernel (flowviz.base.kernels.serial_sum, ``exact`` its double kernel; it
+    skips j = i), then :func:`_self_and_end_terms`."""
+    nf = x.shape[0]
+    wf = np.empty((nf, 3))
+    for j in range(nf):
+        for a in range(3):
+            wf[j, a] = w[j] * f[j, a]
+    k = np.empty((nf, 3))
+    serial_sum(x, _pack_sources(x, wf, _PAD), k, exact)
+    _self_and_end_terms(phi, f, self_sum, w, d1w, k)
+    return k
+
+
+def nonlocal_args(nf: int) -> tuple:
+    """(w, S, D1 weights) of the grid of Nf points: the constant arguments of
+    :func:`_nonlocal_core` after x, phi, f (cached per Nf)."""
+    return flagellum.s_weight(nf), _self_sum(nf), flagellum.first_derivative(nf).weights
+
+
 def nonlocal_operator(x: np.ndarray, phi: np.ndarray, f: np.ndarray) -> np.ndarray:
     """K[f] at the grid points, an (Nf, 3) array (paper, K after Eq. (5); §6.2).
 
-    x : (Nf, 3) centreline positions (sperm.flagellum.shape); phi : (Nf,) tangent
-    angles (t and kappa = phi_s); f : (Nf, 3) force per length on the fluid. The
-    Stokeslet part is flowviz.base.kernels.stokeslet_sum (serial kernel), which skips
-    the coincident pair j = i.
+    x : (Nf, 3) centreline positions (sperm.flagellum.shape), below 2^50 in magnitude;
+    phi : (Nf,) tangent angles (t and kappa = phi_s); f : (Nf, 3) force per length on
+    the fluid. The Stokeslet part is the serial kernel of
+    flowviz.base.kernels.stokeslet_sum (serial_sum), which skips the coincident pair
+    j = i; one compiled call (:func:`_nonlocal_core`).
     """
     phi = _check_phi(phi)
     nf = phi.shape[0]
     x = _check_field("x", x, nf)
     f = _check_field("f", f, nf)
-    w = flagellum.s_weight(nf)
-    k = stokeslet_sum(x, x, w[:, None] * f, parallel=False)
-    _self_and_end_terms(phi, f, _self_sum(nf), w, flagellum.first_derivative(nf).weights, k)
-    return k
+    if np.abs(x).max() > _EXTENT_MAX:
+        raise ValueError(f"x must be below 2^50 in magnitude, got {np.abs(x).max():.3g}")
+    return _nonlocal_core(x, phi, f, *nonlocal_args(nf), double_exact())
 
 
 def nonlocal_matrix(x: np.ndarray, phi: np.ndarray, planar: bool = False) -> np.ndarray:
