@@ -1035,8 +1035,19 @@ class Swimmer:
         tractions apply A_hh^-1 in float32, 3e-8 relative, docs/model.md section 7.3)
         and keeps the solution in ``last_solution`` and its powers in ``last_powers``.
         """
-        phi, n_plus, n_minus, x0 = self.unpack(y_star)
         u_d, border = self.split_lag(lag)
+        sol, ydot, p_a, p_d = self._solved(y_star, y_expl, float(h), u_d, border)
+        self.last_solution = sol
+        self.last_powers = (p_a, p_d)
+        return ydot, lambda: self.lag_of(sol, self.disturbance(sol, self.head_traction(sol,
+                                                                                       "single")))
+
+    def _solved(self, y_star, y_expl, h: float, u_d, border):
+        """(Solution, dy/dt, P_a, P_d) of the linearly implicit step at y_star with u_d
+        (Nf, 3) and the border sums ``border`` (None: evaluated at y_star), in one
+        compiled call (:func:`_rate_core`); h = 0 and y_expl = y_star give the
+        instantaneous solve of :meth:`solve` (gamma = 0)."""
+        phi, n_plus, n_minus, x0 = self.unpack(y_star)
         p = self.params
         R = rotation(phi[0])
         if self.free:
@@ -1048,7 +1059,7 @@ class Swimmer:
         else:
             P, D, node_weight, panel_split = self._no_border
         info, phi_s, t, n, x, ydot, p_a, p_d, tension, normal_force, phi_dot, v, f, v0 = \
-            _rate_core(phi, x0, n_plus, n_minus, self.mu_a, p.zeta, float(h), self.scale,
+            _rate_core(phi, x0, n_plus, n_minus, self.mu_a, p.zeta, h, self.scale,
                        self._d1.weights, self._d2.weights, *self._drag, p.Sp**4, p.mu,
                        self._flat_src, self._flat_dst, self._n_rows, self._l, self._u, P,
                        self.free, u_d, y_expl, R, self.w, node_weight, panel_split, D, p.eta,
@@ -1058,10 +1069,7 @@ class Swimmer:
         sol = Solution(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, tension=tension,
                        normal_force=normal_force, phi_dot=phi_dot, v_t0=float(v[0]),
                        v_n0=float(v[1]), base_velocity=v0, f_flagellum=f)
-        self.last_solution = sol
-        self.last_powers = (p_a, p_d)
-        return ydot, lambda: self.lag_of(sol, self.disturbance(sol, self.head_traction(sol,
-                                                                                       "single")))
+        return sol, ydot, p_a, p_d
 
     def step_powers(self, sol: Solution, n_plus, n_minus, phi_new) -> tuple[float, float]:
         """(P_a, P_d) of a step's solution, as its balances hold them (docs/model.md §8b).
@@ -1106,8 +1114,9 @@ class Swimmer:
         quantity, :meth:`split_lag`), the border rows evaluated at y; forces,
         velocities and the energy budget (docs/model.md section 8b) all belong to it.
         """
+        y = np.ascontiguousarray(y, dtype=np.float64)
         phi, n_plus, n_minus, x0 = self.unpack(y)
-        sol = self.solve(phi, n_plus, n_minus, x0, u_d)
+        sol = self._solved(y, y, 0.0, self.split_lag(u_d)[0], None)[0]
         f_hb = self.head_traction(sol)
         R = sol.rotation
         f_head = f_hb @ R.T
