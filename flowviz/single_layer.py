@@ -492,6 +492,10 @@ class SingleLayer:
         shortest edge of a regular quadrature point (on the surface), where the
         subtraction would cancel catastrophically, takes instead the regular rules
         of its far elements and the rules of its near ones.
+
+        The serial double-precision velocity (``parallel=False``, as in the swimmer's
+        time step) runs these steps in one compiled call, `_velocity_serial` with
+        :meth:`serial_plan`, which the swimmer's u^d calls too (docs/model.md §7.4).
         """
         x = check_points("targets", targets)
         f = check_points("tractions", tractions)
