@@ -11,7 +11,8 @@ the serial Stokeslet kernel's pairs per second from flowviz.base.kernels):
 - border rows: 3 Stokeslet sums (Nf targets x Nh sources) for the functionals q_k, in
   one pass (flowviz.base.kernels.stokeslet_sum3; the floor counts them as 3 sums);
 - banded LU: assembly, dgbtrf and the Schur complement of the 3 border unknowns;
-- head traction: 1 Stokeslet sum (Nh x Nf) and one product with A_hh^-1 (3Nh x 3Nh);
+- head traction: 1 Stokeslet sum (Nh x Nf) and one product with A_hh^-1 (3Nh x 3Nh, or
+  its mirror-reduced form, about 3Nh/2 x 3Nh/2, sperm.hydro.coupling.mirror_plan);
 - non-local K: 1 Stokeslet sum (Nf x Nf) and the self terms;
 - head on flagellum: single layer at Nf targets (regular rule of q points per element,
   Params.disturbance_rule, Nf q Nh pairs in the floor; near rules by the junction extra);
@@ -95,7 +96,10 @@ def bench(nf: int, nh: int, steps: int) -> None:
         print(f"  {name:40s} {1e3 * _best(fn, reps):8.3f} ms")
 
     # floors from measured machine rates
-    a_inv = sw.coupling.A_inv32  # the product the step applies (float32, float64 sums)
+    # the product the step applies (float32, float64 sums): the mirror-reduced B of
+    # sperm.hydro.coupling.mirror_plan where the head is symmetric, else A_hh^-1
+    reduced = sw.coupling.mirror["single"][0]
+    a_inv = reduced if reduced.size else sw.coupling.A_inv32
     vec = np.ones(a_inv.shape[1])
     t_matvec = _best(lambda: _matvec(a_inv, vec), reps)
     big = np.random.default_rng(0).standard_normal((2000, 3))
@@ -105,7 +109,8 @@ def bench(nf: int, nh: int, steps: int) -> None:
     pairs = 3 * nf * nh + nh * nf + nf * nf + nf * q * nh
     floor = pairs * t_pairs + t_matvec
     print(f"  floor: {pairs} Stokeslet pairs at {1e9 * t_pairs:.2f} ns + A^-1 product "
-          f"{1e3 * t_matvec:.3f} ms (3Nh = {3 * nh}) = {1e3 * floor:.3f} ms; "
+          f"{1e3 * t_matvec:.3f} ms ({a_inv.shape[0]} x {a_inv.shape[1]}, 3Nh = {3 * nh}) = "
+          f"{1e3 * floor:.3f} ms; "
           f"step / floor = {t_step / floor:.1f} (the single layer's near rules are extra)")
 
 

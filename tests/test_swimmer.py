@@ -683,6 +683,47 @@ def test_head_traction_in_float32_is_the_double_product(free_run):
     assert 0.0 < np.abs(f32 - f64).max() < 1e-6 * np.abs(f64).max()
 
 
+@pytest.mark.parametrize("nh", [80, 320])
+def test_mirror_reduced_product_is_the_full_product(nh, rng):
+    """The head's mesh is symmetric under z -> -z, the swimmer's plane (mirror_plan):
+    for a mirror-symmetric right-hand side the reduced product E B R u (a quarter of
+    the entries) is A_hh^-1 u to round-off in float64 and to the float32 copy's rounding
+    in float32, and the tractions are exactly mirror-symmetric; any other right-hand
+    side takes the full product, bit for bit (docs/model.md §7.3)."""
+    from sperm.hydro.coupling import MIRROR_SIGN, _matvec, _mirror_matvec, mirror_plan
+    from sperm.hydro.head import HeadModel
+
+    c = Swimmer(FREE.replace(Nh=nh)).coupling
+    b, keep, partner, sign, zero = c.mirror["double"]
+    self_mirrored = zero.size
+    assert keep.size == 3 * (nh - self_mirrored) // 2 + 2 * self_mirrored
+    assert b.shape == (keep.size, keep.size)
+    assert b.size < 0.3 * c.A_inv.size
+    np.testing.assert_array_equal(sign, np.where(keep % 3 == 2, -1.0, 1.0))
+    assert c.mirror["single"][0].dtype == np.float32
+    mirror = np.arange(nh)
+    mirror[keep[partner >= 0] // 3] = partner[partner >= 0] // 3
+    mirror[partner[partner >= 0] // 3] = keep[partner >= 0] // 3
+    u = rng.standard_normal((nh, 3))
+    u = (0.5 * (u + u[mirror] * MIRROR_SIGN)).ravel()
+    full = _matvec(c.A_inv, u)
+    reduced = _mirror_matvec(*c.mirror["double"], c.A_inv, u)
+    np.testing.assert_allclose(reduced, full, rtol=0, atol=1e-13 * np.abs(full).max())
+    f = reduced.reshape(nh, 3)
+    np.testing.assert_array_equal(f[mirror] * MIRROR_SIGN, f)
+    single = _mirror_matvec(*c.mirror["single"], c.A_inv32, u)
+    assert 0.0 < np.abs(single - full).max() < 1e-5 * np.abs(full).max()
+    # not symmetric: the full product
+    v = rng.standard_normal(3 * nh)
+    np.testing.assert_array_equal(_mirror_matvec(*c.mirror["double"], c.A_inv, v),
+                                  _matvec(c.A_inv, v))
+    # a mesh that is not symmetric has no plan
+    head = HeadModel(FREE.head_semi_axes, nh)
+    moved = head.collocation.copy()
+    moved[0] += 1e-6
+    assert mirror_plan(moved, head.A_inv) is None
+
+
 def test_rate_is_its_primitives_packed(rng):
     """Swimmer.rate's compiled tail (swimmer._rate_tail) equals motor_rates, step_powers
     and pack of the same solve (docs/model.md §5.2, §8, §8b), bit for bit."""

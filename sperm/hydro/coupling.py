@@ -22,7 +22,16 @@ from numba import njit
 from flowviz.base import checks
 from flowviz.base.kernels import PAD, Sources3, _pack_sources, double_exact, serial_sum, serial_sum3
 
-__all__ = ["JUNCTION_GAUSS", "JUNCTION_LEVELS", "HeadCoupling", "JunctionRule", "ez_cross"]
+__all__ = [
+    "JUNCTION_GAUSS",
+    "JUNCTION_LEVELS",
+    "MIRROR_SIGN",
+    "MIRROR_TOL",
+    "HeadCoupling",
+    "JunctionRule",
+    "ez_cross",
+    "mirror_plan",
+]
 
 #: first panel of the flagellum-to-head rule: Gauss points per sub-panel, grading levels
 JUNCTION_GAUSS = 4
@@ -55,6 +64,95 @@ def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
         for j in range(n):
             acc += a[i, j] * x[j]
         out[i] = acc
+    return out
+
+
+#: z -> -z, the head's mirror plane (the swimmer's plane): the signs of the mirrored
+#: components of a vector field
+MIRROR_SIGN = np.array([1.0, 1.0, -1.0])
+#: the largest relative mirror defect of A_hh^-1 and of a right-hand side for which
+#: the mirror-reduced product is used (round-off is 1e-15; docs/model.md §7.3)
+MIRROR_TOL = 1e-10
+
+
+def mirror_plan(collocation: np.ndarray, a_inv: np.ndarray):
+    """The z -> -z mirror symmetry of the head's elements, for the reduced product, or None.
+
+    Element e's mirror is the element whose collocation point is e's reflected one.
+    A planar swimmer's right-hand sides u are mirror-symmetric, u_a(e') = sigma_a u_a(e)
+    (sigma = MIRROR_SIGN), and so are their tractions A^-1 u; an element that is its
+    own mirror has u_z = f_z = 0. Keeping one element of each pair (all three
+    components) and the x, y components of the self-mirrored ones gives n ~ 3 Nh / 2
+    unknowns and the (n, n) matrix B = R A^-1 E (E expands a reduced field, R restricts
+    to the kept components): f = E B R u, a quarter of the product's memory traffic.
+
+    Returns (B, keep, partner, sign, zero): keep (n,) the kept full indices, partner
+    (n,) their mirror components (-1 for a self-mirrored element's x, y), sign (n,)
+    sigma of each, zero the full indices of the self-mirrored z components. None if
+    the points are not mirror-symmetric to 1e-12 of their extent or A^-1 is not to
+    MIRROR_TOL (then the full product serves).
+    """
+    from scipy.spatial import cKDTree
+
+    nh = collocation.shape[0]
+    distance, mirror = cKDTree(collocation).query(collocation * MIRROR_SIGN)
+    if (distance.max() > 1e-12 * np.abs(collocation).max()
+            or not np.array_equal(mirror[mirror], np.arange(nh))):
+        return None
+    # A^-1 maps mirror-symmetric fields to mirror-symmetric ones (two random probes)
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        u = rng.standard_normal((nh, 3))
+        u = 0.5 * (u + u[mirror] * MIRROR_SIGN)
+        f = (a_inv @ u.ravel()).reshape(nh, 3)
+        if np.abs(f[mirror] * MIRROR_SIGN - f).max() > MIRROR_TOL * np.abs(f).max():
+            return None
+    keep, partner, sign, zero = [], [], [], []
+    for e in range(nh):
+        if mirror[e] < e:
+            continue
+        for a in range(3):
+            if mirror[e] == e and a == 2:
+                zero.append(3 * e + 2)
+                continue
+            keep.append(3 * e + a)
+            partner.append(-1 if mirror[e] == e else 3 * mirror[e] + a)
+            sign.append(MIRROR_SIGN[a])
+    keep, partner = np.array(keep), np.array(partner)
+    sign = np.array(sign)
+    B = a_inv[np.ix_(keep, keep)].copy()
+    paired = partner >= 0
+    B[:, paired] += a_inv[np.ix_(keep, partner[paired])] * sign[paired]
+    return B, keep, partner, sign, np.array(zero, dtype=np.int64)
+
+
+@njit(cache=True)
+def _mirror_matvec(b, keep, partner, sign, zero, a_inv, u):
+    """A^-1 u (3 Nh,) by the mirror-reduced product E B R u of :func:`mirror_plan` if u is
+    mirror-symmetric to MIRROR_TOL of max |u|, else by the full product (:func:`_matvec`);
+    b and a_inv of one precision (float32 or float64), sums in float64. An empty
+    ``keep`` (no plan) takes the full product."""
+    if keep.shape[0] == 0:
+        return _matvec(a_inv, u)
+    size = 0.0
+    defect = 0.0
+    for k in range(keep.shape[0]):
+        size = max(size, abs(u[keep[k]]))
+        if partner[k] >= 0:
+            defect = max(defect, abs(u[partner[k]] - sign[k] * u[keep[k]]))
+    for k in range(zero.shape[0]):
+        defect = max(defect, abs(u[zero[k]]))
+    if defect > MIRROR_TOL * size:
+        return _matvec(a_inv, u)
+    reduced = np.empty(keep.shape[0])
+    for k in range(keep.shape[0]):
+        reduced[k] = u[keep[k]]
+    fr = _matvec(b, reduced)
+    out = np.zeros(u.shape[0])
+    for k in range(keep.shape[0]):
+        out[keep[k]] = fr[k]
+        if partner[k] >= 0:
+            out[partner[k]] = sign[k] * fr[k]
     return out
 
 
@@ -172,12 +270,15 @@ def _to_body(v, R):
 
 @njit(cache=True)
 def _traction_core(x, x0, R, f, v_t0, v_n0, omega, junction, node_weight, panel_split,
-                   panel_sigma, collocation, spin, scale, a_inv, nonlocal_, exact):
+                   panel_sigma, collocation, spin, scale, a_inv, b, keep, partner, sign, zero,
+                   nonlocal_, exact):
     """:meth:`HeadCoupling.traction` in one compiled call: the body-frame sources of
     A_hf f_f (:meth:`JunctionRule.sources`), their Stokeslet sum at the collocation
     points (flowviz.base.kernels.serial_sum, ``exact`` its double kernel; zero if not
-    ``nonlocal_``), the slip (:func:`_slip`) and the product with ``a_inv`` (A_hh^-1 or
-    its float32 copy); (Nh, 3), body frame. x, f (Nf, 3) lab frame, R = R(phi(0))."""
+    ``nonlocal_``), the slip (:func:`_slip`) and the product with A_hh^-1 (``a_inv``, or
+    its float32 copy; mirror-reduced by ``b`` and the plan of :func:`mirror_plan`, in
+    the same precision, :func:`_mirror_matvec`); (Nh, 3), body frame. x, f (Nf, 3) lab
+    frame, R = R(phi(0))."""
     nh = collocation.shape[0]
     incident = np.zeros((nh, 3))
     if nonlocal_:
@@ -185,7 +286,7 @@ def _traction_core(x, x0, R, f, v_t0, v_n0, omega, junction, node_weight, panel_
         forces = _rule_forces(_to_body(f, R), node_weight, panel_split)
         serial_sum(collocation, _pack_sources(points, forces, _PAD), incident, exact)
     u = _slip(scale, v_t0, v_n0, omega, spin, incident)
-    return _matvec(a_inv, u).reshape((nh, 3))
+    return _mirror_matvec(b, keep, partner, sign, zero, a_inv, u).reshape((nh, 3))
 
 
 @njit(cache=True)
@@ -276,6 +377,15 @@ class HeadCoupling:
         self.A_inv = np.ascontiguousarray(head.A_inv)
         #: its float32 copy, which the per-step tractions apply (:meth:`traction`)
         self.A_inv32 = np.ascontiguousarray(head.A_inv32)
+        #: the mirror-reduced products (:func:`mirror_plan`): {precision: (B, keep,
+        #: partner, sign, zero)}, empty arrays if the head is not mirror-symmetric
+        plan = mirror_plan(self.collocation, self.A_inv)
+        none = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+        self.mirror = {
+            "double": (np.zeros((0, 0)), *none) if plan is None else plan,
+            "single": ((np.zeros((0, 0), np.float32), *none) if plan is None
+                       else (plan[0].astype(np.float32), *plan[1:])),
+        }
         nh = head.n_triangles
         functionals = np.zeros((3, nh, 3))
         functionals[0, :, 0] = head.areas
@@ -350,13 +460,17 @@ class HeadCoupling:
         copy, summed in float64: about 3e-8 relative to the float64 product (entries
         rounded to 2^-24, errors of random sign) at half the memory traffic of this
         memory-bound product, for the time step's disturbance velocity; "double"
-        (the records) keeps the cell force- and torque-free to round-off.
+        (the records) keeps the cell force- and torque-free to round-off. A planar
+        swimmer's right-hand side is mirror-symmetric in its plane, so the product is
+        the mirror-reduced one (:func:`mirror_plan`, a quarter of the traffic) where the
+        head's mesh is symmetric, the full one otherwise (docs/model.md §7.3).
         """
-        a_inv = self.A_inv if checks.precision(precision) == "double" else self.A_inv32
+        precision = checks.precision(precision)
+        a_inv = self.A_inv if precision == "double" else self.A_inv32
         rule = self.rule
         return _traction_core(sol.x, sol.x0, sol.rotation, sol.f_flagellum, float(sol.v_t0),
                               float(sol.v_n0), float(sol.omega), self.junction,
                               rule.node_weight, rule.panel_split, rule.panel_sigma,
                               self.collocation, self.spin, float(self.scale), a_inv,
-                              self.nonlocal_, double_exact())
+                              *self.mirror[precision], self.nonlocal_, double_exact())
 
