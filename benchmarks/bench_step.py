@@ -8,10 +8,11 @@ operation count implies at the machine's measured rates (the dense matrix-vector
 product with A_hh^-1's float32 copy, summed in float64, as the step applies it, and
 the serial Stokeslet kernel's pairs per second from flowviz.base.kernels):
 
-- border rows: 3 Stokeslet sums (Nf targets x Nh sources) for the functionals q_k, in
+- border rows: 3 Stokeslet sums ((Nf + Q) targets x Nh sources: the grid points and the
+  junction rule's Q = 36 graded points of the first panel) for the functionals q_k, in
   one pass (flowviz.base.kernels.stokeslet_sum3; the floor counts them as 3 sums);
 - banded LU: assembly, dgbtrf and the Schur complement of the 3 border unknowns;
-- head traction: 1 Stokeslet sum (Nh x Nf) and one product with A_hh^-1 (3Nh x 3Nh, or
+- head traction: 1 Stokeslet sum (Nh x (Nf + Q)) and one product with A_hh^-1 (3Nh x 3Nh, or
   its mirror-reduced form, about 3Nh/2 x 3Nh/2, sperm.hydro.coupling.mirror_plan);
 - non-local K: 1 Stokeslet sum (Nf x Nf) and the self terms;
 - head on flagellum: single layer at Nf targets (regular rule of q points per element,
@@ -105,8 +106,11 @@ def bench(nf: int, nh: int, steps: int) -> None:
     big = np.random.default_rng(0).standard_normal((2000, 3))
     t_pairs = _best(lambda: stokeslet_sum(big, big, big, parallel=False), 3) / 2000**2
     q = triangle_rule(p.disturbance_rule)[1].shape[0]  # the regular rule of u^d's head part
-    # border rows 3 Nf Nh, head traction Nh Nf, K Nf^2, head on flagellum Nf q Nh
-    pairs = 3 * nf * nh + nh * nf + nf * nf + nf * q * nh
+    # the junction rule's points: the Nf nodes and the first panel's Q graded points
+    # (sperm.hydro.coupling.JunctionRule), the sources of A_hf and the targets of its adjoint
+    nq = nf + sw.junction_rule.panel_sigma.shape[0]
+    # border rows 3 (Nf + Q) Nh, head traction Nh (Nf + Q), K Nf^2, head on flagellum Nf q Nh
+    pairs = 3 * nq * nh + nh * nq + nf * nf + nf * q * nh
     floor = pairs * t_pairs + t_matvec
     print(f"  floor: {pairs} Stokeslet pairs at {1e9 * t_pairs:.2f} ns + A^-1 product "
           f"{1e3 * t_matvec:.3f} ms ({a_inv.shape[0]} x {a_inv.shape[1]}, 3Nh = {3 * nh}) = "
