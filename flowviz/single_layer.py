@@ -403,6 +403,7 @@ class SingleLayer:
                            axis=1),
         )
         self._correction_points = np.ascontiguousarray(self._mid_correction[0].reshape(-1, 3))
+        self._shortest_edge = float(self.edges.min())  # the scale of the on-surface test
         # no centroid is near a target farther than _reach from _center
         self._center = self.centroids.mean(axis=0)
         self._reach = float(np.linalg.norm(self.centroids - self._center, axis=1).max()
@@ -552,7 +553,7 @@ class SingleLayer:
         constants of flowviz.quadrature read now (as `evaluate` reads them per call)."""
         s_nodes, s_weights = _gauss(_quadrature.N_ANGULAR)
         t_nodes, t_weights = _gauss(_quadrature.N_RADIAL)
-        limit = _quadrature.ON_SURFACE * float(self.edges.min())
+        limit = _quadrature.ON_SURFACE * self._shortest_edge
         return (self.centroids, self.edges, self._center, self._reach,
                 float(_quadrature.NEAR_FACTOR), float(_quadrature.POLAR_FACTOR), limit * limit,
                 self.points, self._packed_points.packed, self.weights, self._q, self._corners,
@@ -569,7 +570,7 @@ class SingleLayer:
         Only polar pairs are searched: a point of element e lies within 2 h_e / 3 of
         its centroid, so such a target is at D < POLAR_FACTOR h_e from it.
         """
-        limit = _quadrature.ON_SURFACE * float(self.edges.min())
+        limit = _quadrature.ON_SURFACE * self._shortest_edge
         return _on_surface_loop(x, self.points, self._q, pair_target, pair_element,
                                 ratio < _quadrature.POLAR_FACTOR, limit * limit)
 

@@ -811,10 +811,6 @@ class Swimmer:
         """Centre of the head x0 - a1 t(0), lab frame (3,)."""
         return x0 - self.junction[0] * flagellum.tangent(phi[0])
 
-    def _body_points(self, sol: Solution) -> np.ndarray:
-        """Flagellum points in the head's body frame, R^T (x - x0) + x_junction."""
-        return self.coupling.body_points(sol)
-
     # -- the banded part ---------------------------------------------------------
     def _init_banded(self) -> None:
         """Index map of the row-stencil blocks W[a, b] (Nf, 7) into banded storage.

@@ -576,7 +576,7 @@ def test_disturbance_rule_converges_with_its_degree():
     sol = sw.solve(phi, n_pm, n_pm, np.zeros(3), np.zeros((sw.nf, 3)))
     f_head = sw.head_traction(sol)
     u_flagellum = slender.nonlocal_operator(sol.x, sol.phi, sol.f_flagellum)
-    xb = sw._body_points(sol)
+    xb = sw.coupling.body_points(sol)
     u = {rule: u_flagellum + sw.head.single_layer(xb, f_head, rule=rule) @ sol.rotation.T
          for rule in ("centroid", "strang3", "radon7", "dunavant16")}
     np.testing.assert_array_equal(sw.disturbance(sol, f_head), u["strang3"])  # the default

@@ -302,12 +302,12 @@ def _border_sums_core(x, x0, R, junction, panel_sigma, packed, exact):
 
 @njit(cache=True)
 def _body_points(x, x0, R, junction):
-    """Points x (Nf, 3) in the head's body frame, R^T (x - x0) + x_junction (docs §7.3)."""
-    out = np.empty(x.shape)
+    """Points x (Nf, 3) in the head's body frame, R^T (x - x0) + x_junction (docs §7.3):
+    :func:`_to_body` of x - x0, plus the junction."""
+    out = _to_body(x - x0, R)
     for j in range(x.shape[0]):
         for c in range(3):
-            out[j, c] = ((x[j, 0] - x0[0]) * R[0, c] + (x[j, 1] - x0[1]) * R[1, c]
-                         + (x[j, 2] - x0[2]) * R[2, c]) + junction[c]
+            out[j, c] += junction[c]
     return out
 
 
