@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flowviz.base.contract import TIME_SERIES
+from flowviz.runfile.contract import TIME_SERIES
 from sperm import Params
 from sperm.io import COMPLEVEL, RunWriter, _check_checkpoint, _checkpoint_layout, _write_checkpoint
 from sperm.simulation import Simulation

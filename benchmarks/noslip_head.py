@@ -22,9 +22,10 @@ import time
 
 import numpy as np
 
-from flowviz.quadrature import SingleLayer, triangle_geometry
+from flowviz.stokes.mesh import project_onto_spheroid, spheroid_mesh
+from flowviz.stokes.quadrature import triangle_geometry
+from flowviz.stokes.single_layer import SingleLayer
 from sperm.hydro.exact import prolate_spheroid_resistance
-from sperm.hydro.mesh import project_onto_spheroid, spheroid_mesh
 
 AXES = (0.1, 0.05, 0.05)
 

@@ -19,7 +19,7 @@ import numpy as np
 import xarray as xr
 
 import flowviz
-from flowviz.grids import rotation_z
+from flowviz.runfile.contract import rotation_z
 
 
 def project(points, axes):

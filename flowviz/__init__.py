@@ -3,8 +3,9 @@
 Stokeslet sums of the flagellum and head tractions on planar grids or arbitrary
 points (numba, parallel), vorticity from the analytic Stokeslet gradient, beat
 averages, far-field decay fits, force multipoles, plots and off-screen movies. It needs nothing
-from a run but its netCDF file (see docs/dataset.md); the Stokes kernels here
-are the bottom layer that ``sperm`` also uses.
+from a run but its netCDF file (see docs/dataset.md). Its floor, the Stokes numerics
+(flowviz.stokes) and the run file (flowviz.runfile), is the floor that ``sperm``
+stands on too (docs/architecture.md).
 
 Names are imported lazily so that ``import flowviz`` does not import matplotlib,
 pyvista or compile numba kernels.
@@ -12,17 +13,17 @@ pyvista or compile numba kernels.
 
 from __future__ import annotations
 
-from flowviz.base.lazy import lazy_exports
+from flowviz.runfile.lazy import lazy_exports
 
 __version__ = "0.1.0"
 
 #: public name -> module that defines it
 _LAZY = {
-    "stokeslet_sum": "flowviz.base.kernels",
-    "stokeslet_gradient_sum": "flowviz.base.kernels",
-    "stokeslet_matrix": "flowviz.base.kernels",
-    "stokeslet_tensor": "flowviz.base.kernels",
-    "detect_period": "flowviz.base.periodic",
+    "stokeslet_sum": "flowviz.stokes.kernels",
+    "stokeslet_gradient_sum": "flowviz.stokes.kernels",
+    "stokeslet_matrix": "flowviz.stokes.kernels",
+    "stokeslet_tensor": "flowviz.stokes.kernels",
+    "detect_period": "flowviz.runfile.periodic",
     "velocity": "flowviz.fields",
     "vorticity": "flowviz.fields",
     "plane_grid": "flowviz.grids",

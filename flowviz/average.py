@@ -2,7 +2,7 @@
 
 The average of a field q (velocity or vorticity) over the window [t_s, t_e]
 of ``flowviz.grids.beat_window`` (n whole periods T ending at the last saved
-time, T from flowviz.base.periodic, the package's one period detection),
+time, T from flowviz.runfile.periodic, the package's one period detection),
 
     <q>(x) = 1/(t_e - t_s) int_{t_s}^{t_e} q(x, t) dt,
 
@@ -21,9 +21,9 @@ from dataclasses import asdict
 import numpy as np
 import xarray as xr
 
-from flowviz.base.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.fields import COMPONENTS, QUANTITIES, Targets, iter_frames
 from flowviz.grids import BeatWindow, beat_window, comoving_frame, window_weights
+from flowviz.runfile.reader import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 
 __all__ = ["time_average"]
 

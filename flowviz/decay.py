@@ -40,11 +40,12 @@ import numpy as np
 import xarray as xr
 
 from flowviz.average import time_average
-from flowviz.base import checks
-from flowviz.base.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.fields import velocity
-from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
+from flowviz.grids import beat_window, comoving_frame, window_weights
 from flowviz.moments import dipole_velocity, lab_moments, multipoles
+from flowviz.runfile import checks
+from flowviz.runfile.contract import rotation_z
+from flowviz.runfile.reader import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 
 __all__ = ["DIRECTIONS", "decay_fit", "decay_profile", "fit_power_law", "predicted_speed",
            "ray_amplitudes"]
@@ -183,7 +184,7 @@ def predicted_speed(ds: xr.Dataset, points: np.ndarray, when, frame) -> np.ndarr
 
     Parameters
     ----------
-    ds : run Dataset (checked by flowviz.base.io.open_run, with the attribute epsilon)
+    ds : run Dataset (checked by flowviz.runfile.reader.open_run, with the attribute epsilon)
     points : (M, 3) targets: co-moving frame coordinates for a beat average, lab
         positions for an instant
     when : a flowviz.grids.BeatWindow (the beat-mean dipole in the co-moving

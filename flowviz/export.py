@@ -18,8 +18,6 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from flowviz.base import checks
-from flowviz.base.io import open_run
 from flowviz.fields import Targets, iter_frames, select_times
 from flowviz.grids import (
     MOVIE_RESOLUTION,
@@ -28,6 +26,8 @@ from flowviz.grids import (
     movie_grid,
     swimmer_geometry,
 )
+from flowviz.runfile import checks
+from flowviz.runfile.reader import open_run
 
 __all__ = ["export_vtk", "head_mesh", "plane_mesh", "polyline"]
 

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from flowviz.base import checks
-from flowviz.base.contract import rotation_z
+from flowviz.runfile import checks
+from flowviz.runfile.contract import rotation_z
 from flowviz.sources import instant
 
 __all__ = [
@@ -38,7 +38,6 @@ __all__ = [
     "grid_points",
     "movie_grid",
     "plane_grid",
-    "rotation_z",
     "run_extent",
     "snapshot_extent",
     "swept_extent",
@@ -178,7 +177,7 @@ def beat_window(
 ) -> BeatWindow:
     """The last ``n_periods`` whole beats of a run, after the transient.
 
-    Without ``period``, flowviz.base.periodic.periodicity (the package's one period
+    Without ``period``, flowviz.runfile.periodic.periodicity (the package's one period
     detection, docs/model.md §10.1) finds the period of the tangent angle
     phi(time, s) and the transient (automatic unless ``transient`` is given),
     and a run that does not oscillate raises ValueError. With ``period`` given,
@@ -195,7 +194,7 @@ def beat_window(
             f"transient must be in [0, {t[-1] - t[0]!r}) (the run's duration), got {transient!r}"
         )
     if period is None:
-        from flowviz.base.periodic import periodicity
+        from flowviz.runfile.periodic import periodicity
 
         beat = periodicity(t, np.asarray(ds["phi"].values, dtype=float), transient=transient)
         if not beat.oscillating:

@@ -15,7 +15,7 @@ flagellum,
 
 force index first. The integrals are the flow sums' own rules
 (docs/model.md §11.2): the run's weights ``s_weight`` at the grid points, and
-the head's element rule ``head_rule`` (flowviz.quadrature.element_quadrature;
+the head's element rule ``head_rule`` (flowviz.stokes.quadrature.element_quadrature;
 on the curved elements of the spheroid ``head_semi_axes`` for the swimmer's runs,
 docs/model.md §3.3) on the piecewise-constant tractions, so that D and K are the
 moments of exactly
@@ -46,7 +46,7 @@ centreline, volume pi epsilon^2 int ds and centroid int x ds / int ds (weights
 (K_ijk changes by D_ij d_k + D_ik d_j under a shift d of the centre).
 
 Beat averages are over the whole beats of flowviz.grids.beat_window (the
-package's one period detection, flowviz.base.periodic) with the weights of
+package's one period detection, flowviz.runfile.periodic) with the weights of
 flowviz.grids.window_weights (exact for the tensors linear in time between
 saved instants), as the flow averages of flowviz.average. The body frame is the
 co-moving frame of the same window (flowviz.grids.comoving_frame): e_x along
@@ -60,10 +60,11 @@ import math
 import numpy as np
 import xarray as xr
 
-from flowviz.base.io import FLOW_ATTRS, FLOW_VARIABLES, PERIOD_VARIABLES, open_run
-from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
-from flowviz.quadrature import element_quadrature
+from flowviz.grids import beat_window, comoving_frame, window_weights
+from flowviz.runfile.contract import rotation_z
+from flowviz.runfile.reader import FLOW_ATTRS, FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.sources import head_semi_axes
+from flowviz.stokes.quadrature import element_quadrature
 
 __all__ = [
     "MULTIPOLE_ATTRS",
@@ -126,7 +127,7 @@ def dipole_velocity(D, points, prefactor: float = 1.0) -> np.ndarray:
     """Far field of the force dipole D at ``points`` relative to its centre.
 
     The 1/r^2 term of the multipole expansion of u = prefactor sum_n G(x - y_n) F_n
-    (G the Stokeslet of flowviz.base.kernels, no 1/(8 pi)): u_i = -prefactor D_jk d_k G_ij(x),
+    (G the Stokeslet of flowviz.stokes.kernels, no 1/(8 pi)): u_i = -prefactor D_jk d_k G_ij(x),
 
         u = prefactor [ 3 x (x.D^S.x)/r^5 + 2 D^A.x / r^3 ],
 
@@ -252,7 +253,7 @@ def lab_moments(ds, index=None) -> dict[str, np.ndarray]:
 
     Raises
     ------
-    flowviz.base.contract.RunFileError
+    flowviz.runfile.contract.RunFileError
         if the run lacks the tractions, the geometry or the attribute epsilon (naming them).
     """
     ds = open_run(ds, attrs=MULTIPOLE_ATTRS)
@@ -317,7 +318,7 @@ def multipoles(
 
     Raises
     ------
-    flowviz.base.contract.RunFileError
+    flowviz.runfile.contract.RunFileError
         If the run lacks the tractions or geometry (naming them).
     ValueError
         If the run does not oscillate and no period is given.

@@ -23,7 +23,7 @@ flowviz.sources.instant) is drawn on top of every map. Lengths are in units of
 L, velocities in L/tau0 and vorticity in 1/tau0 (docs/model.md §1).
 
 matplotlib is imported inside the functions, so that importing this module
-(e.g. for ``swimmer_geometry`` or ``robust_limit``) costs nothing.
+(e.g. for ``KINDS``) costs nothing.
 """
 
 from __future__ import annotations
@@ -33,8 +33,6 @@ import math
 import numpy as np
 import xarray as xr
 
-from flowviz.base import checks
-from flowviz.base.io import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.decay import FAR_FIELD
 from flowviz.fields import ROBUST_PERCENTILE, robust_limit
 from flowviz.grids import (
@@ -46,10 +44,11 @@ from flowviz.grids import (
     swept_extent,
     swimmer_geometry,
 )
+from flowviz.runfile import checks
+from flowviz.runfile.reader import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 
 __all__ = [
     "KINDS",
-    "ROBUST_PERCENTILE",
     "draw_swimmer",
     "head_outline",
     "plot_decay",
@@ -58,10 +57,6 @@ __all__ = [
     "plot_mean",
     "plot_multipoles",
     "plot_vorticity",
-    "robust_limit",
-    "snapshot_extent",
-    "swept_extent",
-    "swimmer_geometry",
 ]
 
 #: the kinds of ``plot_flow`` (and of ``flowviz plot --kind``)

@@ -14,8 +14,8 @@ ROBUST_PERCENTILE-th percentile of |value| over all of them (flowviz.fields.
 robust_limit): -m..m for the vorticity, 0..m for the speed. The percentile,
 not the maximum, because both fields are singular at the flagellum.
 
-The ParaView export is flowviz.export (``export_vtk``, also importable from here),
-the default grid flowviz.grids.movie_grid (also importable from here).
+The ParaView export is flowviz.export (``export_vtk``); the default grid is
+flowviz.grids.movie_grid.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from flowviz.base import checks
-from flowviz.base.io import open_run
-from flowviz.export import export_vtk, head_mesh, plane_mesh, polyline
+from flowviz.export import head_mesh, plane_mesh, polyline
 from flowviz.fields import ROBUST_PERCENTILE, Targets, iter_frames, robust_limit, select_times
 from flowviz.grids import MOVIE_RESOLUTION, PLANES, comoving_frame, movie_grid, swimmer_geometry
+from flowviz.runfile import checks
+from flowviz.runfile.reader import open_run
 
 __all__ = [
     "LIMIT_FRAMES",
@@ -40,9 +40,7 @@ __all__ = [
     "MOVIE_QUANTITIES",
     "Movie",
     "color_limits",
-    "export_vtk",
     "frame_scalar",
-    "movie_grid",
     "render_movie",
 ]
 

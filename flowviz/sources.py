@@ -5,7 +5,7 @@ The flow of the paper's section "Flow fields" (docs/model.md §11.1),
     u(x, t) = (xi_perp / Sp^4) [ int_0^1 G(x - x_f(s)) f_f(s) ds
                                  + int_head G(x - y) f_h(y) dS(y) ],
 
-with G the Stokeslet of flowviz.base.kernels (no 1/(8 pi)), f_f the flagellum's
+with G the Stokeslet of flowviz.stokes.kernels (no 1/(8 pi)), f_f the flagellum's
 force per length and f_h the head's piecewise-constant tractions, both on the
 fluid, in the lab frame. The head's lab vertices are head_center + R(head_angle)
 head_vertices (R the rotation about e_z, head_vertices in the body frame).
@@ -14,7 +14,7 @@ Quadrature (docs/model.md §11.2):
 
 - far from the body, the flagellum integral uses the run's own weights
   ``s_weight`` at the grid points, and the head integral the element rule
-  ``head_rule`` of the run (flowviz.quadrature.element_quadrature), on the
+  ``head_rule`` of the run (flowviz.stokes.quadrature.element_quadrature), on the
   curved elements (the triangles' radial projections onto the spheroid
   ``head_semi_axes``) when head_rule ends in CURVED_SUFFIX, as the swimmer's
   runs do, and on the flat triangles otherwise;
@@ -27,9 +27,9 @@ Quadrature (docs/model.md §11.2):
   most half as long as its distance to the target (each (target, panel) pair
   sums over that panel's rule at the pair's level minus its level-0 rule, one
   segment per (panel, level) in use, all pairs in one segmented kernel call,
-  flowviz.base.kernels.stokeslet_sum_segments);
+  flowviz.stokes.kernels.stokeslet_sum_segments);
 - targets near the head (within NEAR_FACTOR longest edges of its bounding
-  sphere) get the whole head term from flowviz.single_layer.SingleLayer.evaluate,
+  sphere) get the whole head term from flowviz.stokes.single_layer.SingleLayer.evaluate,
   the package's one near-surface single layer (polar-sinh rule for D <
   POLAR_FACTOR h, MID_RULE for D < NEAR_FACTOR h), velocity and gradient alike.
   One SingleLayer is built in the body frame per head mesh and shared by all
@@ -53,9 +53,9 @@ import xarray as xr
 from numba import njit, prange
 from scipy.interpolate import CubicSpline
 
-from flowviz.base import checks
-from flowviz.base.contract import rotation_z
-from flowviz.base.kernels import (
+from flowviz.runfile import checks
+from flowviz.runfile.contract import rotation_z
+from flowviz.stokes.kernels import (
     PAD,
     block_into,
     check_points,
@@ -65,7 +65,8 @@ from flowviz.base.kernels import (
     stokeslet_gradient_sum,
     stokeslet_sum,
 )
-from flowviz.quadrature import NEAR_FACTOR, SingleLayer, head_rule_parts
+from flowviz.stokes.rules import head_rule_parts
+from flowviz.stokes.single_layer import SingleLayer
 
 __all__ = [
     "FLAGELLUM_NEAR",
@@ -123,7 +124,7 @@ class Instant:
 
 def instant(ds: xr.Dataset, index: int) -> Instant:
     """The sources of saved instant ``index`` of a run Dataset (checked by
-    flowviz.base.io.open_run).
+    flowviz.runfile.reader.open_run).
 
     Only that instant's records are read, so a lazily opened file is never
     loaded whole.
@@ -415,7 +416,7 @@ def _base_rule(coeffs, s):
 @njit(cache=True, error_model="numpy")
 def _line_sources(p, nodes, s, h, coeffs, centres, radii, cap, base, centre, scale, pad):
     """The refinement sources of target p (3,) near the centreline, as one (6, n') array
-    in the layout of flowviz.base.kernels (coordinates (y - centre) scale, n' a multiple of
+    in the layout of flowviz.stokes.kernels (coordinates (y - centre) scale, n' a multiple of
     ``pad``, zero-force padding): for every panel of level l > 0 (_level), its rule at
     level l (_panel_points) and its level-0 rule (columns of ``base``) with negated
     forces. A block of segments (_polyline_balls) whose ball is at least 2 max(h) from
@@ -449,9 +450,9 @@ def _line_sources(p, nodes, s, h, coeffs, centres, radii, cap, base, centre, sca
 
 def _line_loop(target_range):
     """The loop of the refined line rule over targets near the centreline, compiled
-    (flowviz.base.kernels.serial_and_parallel) with ``target_range`` = range (serial) or
+    (flowviz.stokes.kernels.serial_and_parallel) with ``target_range`` = range (serial) or
     prange (numba threads): target x[i] sums over
-    its _line_sources, its velocity into velocity[i] (flowviz.base.kernels.block_sum) or,
+    its _line_sources, its velocity into velocity[i] (flowviz.stokes.kernels.block_sum) or,
     with ``gradient``, its gradient into grad[i] (block_gradient); t holds the targets
     in the kernels' coordinates (x - centre) scale, the sums are in those coordinates
     (``single``: float32 arithmetic)."""
@@ -473,7 +474,7 @@ _LINE = serial_and_parallel(_line_loop)
 
 def head_semi_axes(attrs) -> tuple[float, float, float] | None:
     """The head's semi-axes (a1, a2, a3) for a run whose head_rule names curved elements
-    (flowviz.quadrature.head_rule_parts: the elements are the triangles' radial
+    (flowviz.stokes.rules.head_rule_parts: the elements are the triangles' radial
     projections onto that spheroid, docs/model.md §3.3), else None (flat triangles)."""
     if "head_rule" not in attrs or not head_rule_parts(str(attrs["head_rule"]))[1]:
         return None
@@ -495,7 +496,7 @@ def _layer_of(vertices: bytes, triangles: bytes, rule: str,
 
 
 def body_layer(inst: Instant) -> SingleLayer:
-    """The flowviz.single_layer.SingleLayer of an instant's head in the body frame.
+    """The flowviz.stokes.single_layer.SingleLayer of an instant's head in the body frame.
 
     Cached by mesh, rule and semi-axes, so that all instants of a run share one
     (its precomputed quadrature points); docs/model.md §11.2. Curved elements for
@@ -512,7 +513,7 @@ class InstantFlow:
 
     Both are the lab-frame fluid velocity u of docs/model.md §11.1 (with its
     prefactor xi_perp / Sp^4) and its gradient [i, a, b] = d u_a / d x_b, the
-    latter from flowviz.base.kernels.stokeslet_gradient_sum (the analytic gradient
+    latter from flowviz.stokes.kernels.stokeslet_gradient_sum (the analytic gradient
     of the Stokeslet). Quadrature as in the module docstring; NaN inside the head.
     """
 
@@ -545,7 +546,7 @@ class InstantFlow:
             self._f_head_body = inst.f_head @ self._rotation
             self._radius = float(np.max(np.linalg.norm(inst.head_vertices - inst.head_center,
                                                        axis=1)))
-            self._near_head = self._radius + NEAR_FACTOR * float(layer.edges.max())
+            self._near_head = self._radius + layer.near.near_factor * float(layer.edges.max())
             # no surface point is nearer the centre than its distance to the mesh: if the
             # centre is inside, so is every target nearer it than that distance - tol
             tol = INSIDE_TOL * self._radius

@@ -9,7 +9,7 @@ from the concavity of the junction's path; "mode ?" where it is undefined), draw
 the co-moving frame (translating with the cell's mean velocity, x along the
 mean swimming direction; flowviz.grids.comoving_frame), coloured by the phase
 of the beat, with the head at the first instant. The period is that found by
-sperm.analysis (flowviz.base.periodic); a run that does not beat (e.g. at --tiny)
+sperm.analysis (flowviz.runfile.periodic); a run that does not beat (e.g. at --tiny)
 shows its last saved instants instead.
 
 Runtime: about 2.5 min (two runs of 20 tau0 at Nf = 41, Nh = 80, cached in

@@ -13,8 +13,9 @@ numba kernels compile only when first used.
 
 from __future__ import annotations
 
-from flowviz.base.lazy import lazy_exports
-from sperm.params import HEAD_MESH_SIZES, ParameterError, Params
+from flowviz.runfile.lazy import lazy_exports
+from flowviz.stokes.mesh import HEAD_MESH_SIZES
+from sperm.params import ParameterError, Params
 
 __version__ = "0.1.0"
 
@@ -27,7 +28,7 @@ class SpermWarning(UserWarning):
 _LAZY = {
     "head_resistance": "sperm.hydro.head",
     "HeadModel": "sperm.hydro.head",
-    "spheroid_mesh": "sperm.hydro.mesh",
+    "spheroid_mesh": "flowviz.stokes.mesh",
     "Simulation": "sperm.simulation",
     "simulate": "sperm.simulation",
     "SimulationError": "sperm.simulation",

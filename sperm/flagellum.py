@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from flowviz.base import checks
+from flowviz.runfile import checks
 
 __all__ = [
     "HALF_WIDTH",

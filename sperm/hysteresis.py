@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from flowviz.base import checks
-from flowviz.base.contract import CONVENTIONS
+from flowviz.runfile import checks
+from flowviz.runfile.contract import CONVENTIONS
 from sperm.io import open_run, read_attrs, run_progress, state_at
 from sperm.params import ParameterError, Params
 from sperm.sweeps import (

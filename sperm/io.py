@@ -1,7 +1,7 @@
 """The run file: a netCDF-4 file written while the run goes, safe against kill -9.
 
 The layout is the contract of docs/dataset.md (names, dimensions, long_name and
-units from flowviz.base.contract); how it is written, and why, is docs/model.md §12.
+units from flowviz.runfile.contract); how it is written, and why, is docs/model.md §12.
 
 Crash safety (docs/model.md §12.2). HDF5, under netCDF-4, is not safe against
 a process killed while it writes: its metadata may be left half updated. So the
@@ -50,12 +50,10 @@ from typing import Any
 
 import numpy as np
 
-from flowviz.base import checks
-from flowviz.base.contract import (
+from flowviz.runfile import checks
+from flowviz.runfile.contract import (
     AXES,
     COORDINATES,
-    FORMAT_ATTR,
-    FORMAT_VERSION,
     REQUIRED,
     REQUIRED_ATTRS,
     STATIC,
@@ -65,13 +63,11 @@ from flowviz.base.contract import (
     check_format,
     run_attrs,
 )
+from flowviz.stokes.rules import CURVED_HEAD_RULE
 from sperm.params import Params
 
 __all__ = [
     "CHECKPOINT_GROUP",
-    "FORMAT_ATTR",
-    "FORMAT_VERSION",
-    "RunFileError",
     "RunOutputError",
     "RunState",
     "RunWriter",
@@ -179,7 +175,7 @@ def estimate_size(params: Params, t_end: float, n_elements: int | None = None,
                   n_vertices: int | None = None) -> int:
     """Upper bound (bytes, uncompressed) of the run file of a run to ``t_end``.
 
-    One record holds the TIME_SERIES variables of flowviz.base.contract (Nf grid
+    One record holds the TIME_SERIES variables of flowviz.runfile.contract (Nf grid
     points, ``n_elements`` head elements, default params.Nh).
     """
     if not (math.isfinite(t_end) and t_end >= 0):
@@ -253,7 +249,7 @@ class RunWriter:
         (:meth:`RunState.attrs`); not used on resume (the file has them).
 
     ``append(time, record, checkpoint)`` keeps one saved step in memory (record:
-    every TIME_SERIES variable of flowviz.base.contract at that step; checkpoint: the
+    every TIME_SERIES variable of flowviz.runfile.contract at that step; checkpoint: the
     arrays and scalars that continue the run exactly from it); ``flush()`` writes
     the kept records and the last checkpoint to disk atomically; ``close()``
     flushes and removes the shadow. Usable as a context manager.
@@ -379,7 +375,6 @@ class RunWriter:
         self._in_shadow = self._published
 
     def _write_header(self, nc) -> None:
-        from flowviz.quadrature import CURVED_HEAD_RULE
         from sperm import __version__
 
         p = self.params
@@ -633,7 +628,7 @@ def _check_record(record: Mapping[str, Any], sizes: dict[str, int]) -> dict[str,
     missing = sorted(names - set(record))
     extra = sorted(set(record) - names)
     if missing or extra:
-        raise ValueError(f"record does not match flowviz.base.contract.TIME_SERIES: missing "
+        raise ValueError(f"record does not match flowviz.runfile.contract.TIME_SERIES: missing "
                          f"{missing}, not in the contract {extra}")
     out = {}
     for v in TIME_SERIES:
@@ -785,7 +780,7 @@ def _check_format(nc, path: Path) -> None:
 
 # -- reading ---------------------------------------------------------------------
 def open_run(path: str | os.PathLike):
-    """Open a run file as an xarray.Dataset: flowviz.base.io.open_run, every variable and
+    """Open a run file as an xarray.Dataset: flowviz.runfile.reader.open_run, every variable and
     attribute of the contract required, after the format-version check.
 
     Parameters
@@ -806,7 +801,7 @@ def open_run(path: str | os.PathLike):
         Naming what is wrong: not a netCDF file, not a sperm run, another format
         version, missing variables or attributes (no record flushed yet).
     """
-    from flowviz.base.io import open_run as open_flowviz_run
+    from flowviz.runfile.reader import open_run as open_flowviz_run
 
     path = Path(path)
     if not path.is_file():

@@ -18,10 +18,10 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from flowviz.base import checks
+from flowviz.runfile import checks
+from flowviz.stokes.mesh import HEAD_MESH_SIZES
+from flowviz.stokes.rules import HEAD_RULE, RULE_DEGREES
 
-#: Head mesh sizes offered: an icosahedron subdivided k = 1..4 times.
-HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 BASE_CONDITIONS = ("free", "clamped")
 #: default local error tolerance of the adaptive time steps (docs/model.md §8.6)
 TOL_DEFAULT = 4e-4
@@ -31,7 +31,7 @@ TOL_DEFAULT = 4e-4
 #: within 0.27 % of tol / 10 at eight points of the map (§8.7, 2026-12-23)
 SCHEME_DEFAULT = "sbdf3"
 DT_DEFAULT = 2.5e-3
-#: default regular triangle rule (flowviz.quadrature.triangle_rule) of the head's single
+#: default regular triangle rule (flowviz.stokes.rules.RULE_DEGREES) of the head's single
 #: layer at the flagellum in the time step's disturbance velocity u^d (docs/model.md §7.4):
 #: 3 points of degree 2 instead of HEAD_RULE's 7, within 4e-5 of max |u^d| of it at a
 #: beating shape; a beat 3-7 % cheaper (measured side by side)
@@ -102,7 +102,7 @@ class Params:
     Nf : int
         Flagellum grid points, ds = 1/(Nf - 1), >= 11. Default 101.
     Nh : int
-        Head boundary elements, one of HEAD_MESH_SIZES. Default 320.
+        Head boundary elements, one of HEAD_MESH_SIZES (flowviz.stokes.mesh). Default 320.
     dt : float
         Time step in units of tau0, in (0, 0.1]: the step (tol = 0) or the
         largest step (tol > 0). Default DT_DEFAULT = 2.5e-3.
@@ -136,10 +136,10 @@ class Params:
         "sbdf2", "sbdf3"). Default SCHEME_DEFAULT = "sbdf3".
     disturbance_rule : str
         Regular triangle rule of the head's single layer at the flagellum in the
-        disturbance velocity u^d, a name of flowviz.quadrature.RULE_DEGREES (the near
+        disturbance velocity u^d, a name of flowviz.stokes.rules.RULE_DEGREES (the near
         elements take the near rules whatever it is; docs/model.md §7.4). Default
         DISTURBANCE_RULE_DEFAULT = "strang3"; "radon7" is the head's own rule
-        (flowviz.quadrature.HEAD_RULE), which files written before 2026-12-23 used.
+        (flowviz.stokes.rules.HEAD_RULE), which files written before 2026-12-23 used.
     seed : int
         Seed of the initial random perturbation, >= 0. Default 0.
     perturbation : float
@@ -255,9 +255,6 @@ class Params:
         checks.choice("hydrodynamics", self.hydrodynamics, HYDRODYNAMICS, error=ParameterError)
         if not isinstance(self.scheme, str) or not self.scheme:
             raise ParameterError(f"scheme = {self.scheme!r} must be a scheme name")
-        # imported here: flowviz.quadrature brings numba, which `import sperm` need not load
-        from flowviz.quadrature import RULE_DEGREES
-
         checks.choice("disturbance_rule", self.disturbance_rule, tuple(RULE_DEGREES),
                       error=ParameterError)
         self._validate_ramp()
@@ -410,8 +407,6 @@ class Params:
         if "lag_interval" in data and "lag_tol" not in data:
             data["lag_tol"] = 0.0  # a file written before the adaptive lag intervals
         if "tol" in data and "disturbance_rule" not in data:
-            from flowviz.quadrature import HEAD_RULE
-
             data["disturbance_rule"] = HEAD_RULE  # a file written before the field
         return cls.from_dict(data)
 

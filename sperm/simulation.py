@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from flowviz.base import checks
-from flowviz.base.contract import STATIC, TIME_SERIES, coordinates, run_attrs
+from flowviz.runfile import checks
+from flowviz.runfile.contract import STATIC, TIME_SERIES, coordinates, run_attrs
+from flowviz.stokes.rules import CURVED_HEAD_RULE
 from sperm.io import RunState
 from sperm.params import Params
 from sperm.steppers import Stepper, StepSizeError, get_scheme
@@ -378,7 +379,7 @@ class Simulation:
         }
 
     def record(self) -> dict[str, np.ndarray]:
-        """Every TIME_SERIES variable of flowviz.base.contract at the current state.
+        """Every TIME_SERIES variable of flowviz.runfile.contract at the current state.
 
         Swimmer.record's instantaneous variables (with the activity mu_a of the
         current time), and the active and dissipated work accumulated step by step
@@ -563,8 +564,6 @@ class Simulation:
 def _records_dataset(params: Params, static: dict[str, np.ndarray], records, extra_attrs):
     """In-memory Dataset with the contract's coordinates, variables and attributes."""
     import xarray as xr
-
-    from flowviz.quadrature import CURVED_HEAD_RULE
 
     times = np.array([t for t, _ in records], dtype=np.float64)
     data = {}

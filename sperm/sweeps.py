@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from flowviz.base import checks
-from flowviz.base.contract import CONVENTIONS
-from sperm.io import RunFileError, open_run, param_changes, read_checkpoint, run_progress
+from flowviz.runfile import checks
+from flowviz.runfile.contract import CONVENTIONS, RunFileError
+from sperm.io import open_run, param_changes, read_checkpoint, run_progress
 from sperm.params import ParameterError, Params
 
 __all__ = [

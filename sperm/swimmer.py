@@ -30,20 +30,21 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from flowviz.base.kernels import double_exact
-from flowviz.quadrature import HEAD_RULE, SingleLayer
-from flowviz.single_layer import _velocity_serial
+from flowviz.stokes.kernels import double_exact
+from flowviz.stokes.mesh import spheroid_mesh
+from flowviz.stokes.rules import HEAD_RULE
+from flowviz.stokes.single_layer import SingleLayer, velocity_serial
 from sperm import dynein, flagellum
 from sperm.flagellum import apply_stencil
 from sperm.hydro import slender
 from sperm.hydro.coupling import (
     HeadCoupling,
     JunctionRule,
-    _body_points,
-    _border_weights,
+    body_points,
+    border_weights,
     ez_cross,
 )
-from sperm.hydro.slender import _nonlocal_core
+from sperm.hydro.slender import nonlocal_core
 from sperm.params import Params
 
 __all__ = ["Solution", "Swimmer", "System", "bending_energy", "energy_weight", "rotation"]
@@ -304,9 +305,9 @@ def _border_rows(p, t, n, x, x0, phi_s, s_weight, node_weight, panel_split, R, d
     """The border rows C (3, 3 Nf) and the inverse Schur complement (D - C Z)^-1 (3, 3) of
     a free swimmer, docs/model.md sections 7.2, 7.3, from the head's sums P_k (3, Nf + Q, 3)
     (sperm.hydro.coupling.HeadCoupling.border_sums): the weights g of
-    sperm.hydro.coupling._border_weights written in the banded unknowns by
+    sperm.hydro.coupling.border_weights written in the banded unknowns by
     :func:`_border_matrix`, then :func:`_inverse3` of D - C Z (Z = A^-1 B)."""
-    g = _border_weights(p, t[0], n[0], x, x0, s_weight, node_weight, panel_split, R)
+    g = border_weights(p, t[0], n[0], x, x0, s_weight, node_weight, panel_split, R)
     C = _border_matrix(g, t, n, phi_s, d1w)
     m = D.copy()
     for k in range(3):
@@ -566,13 +567,13 @@ def _disturbance_core(x, phi, f, w, self_sum, d1w, exact, x0, R, f_head_body, ju
                       plan):
     """u^d = K[f_f] + H[f_h] (Nf, 3), lab frame, of a free swimmer in one compiled call
     (:meth:`Swimmer.disturbance`, docs/model.md §7.4): K by sperm.hydro.slender's
-    _nonlocal_core, H at the body-frame points R^T (x - x0) + x_junction by the head's
-    serial single layer (flowviz.single_layer._velocity_serial with the layer's
+    nonlocal_core, H at the body-frame points R^T (x - x0) + x_junction by the head's
+    serial single layer (flowviz.stokes.single_layer.velocity_serial with the layer's
     ``plan``, SingleLayer.serial_plan), rotated to the lab frame, H R^T."""
-    u = _nonlocal_core(x, phi, f, w, self_sum, d1w, exact)
-    xb = _body_points(x, x0, R, junction)
+    u = nonlocal_core(x, phi, f, w, self_sum, d1w, exact)
+    xb = body_points(x, x0, R, junction)
     h = np.empty(xb.shape)
-    _velocity_serial(xb, f_head_body, exact, h, *plan)
+    velocity_serial(xb, f_head_body, exact, h, *plan)
     for j in range(u.shape[0]):
         for a in range(3):
             u[j, a] += h[j, 0] * R[a, 0] + h[j, 1] * R[a, 1] + h[j, 2] * R[a, 2]
@@ -754,8 +755,6 @@ class Swimmer:
             self.junction = self.coupling.junction
             self._arm = self.coupling.arm
         else:
-            from sperm.hydro.mesh import spheroid_mesh
-
             self.head = None
             self.coupling = None
             self.head_vertices, self.head_triangles = spheroid_mesh(p.head_semi_axes, p.Nh)
@@ -982,7 +981,7 @@ class Swimmer:
             return np.zeros((self.nf, 3))
         K = (sol.x, sol.phi, sol.f_flagellum, *self._nonlocal_args, double_exact())
         if not self.free:
-            return _nonlocal_core(*K)
+            return nonlocal_core(*K)
         f_hb = np.ascontiguousarray(f_head_body, dtype=np.float64)
         if f_hb.shape != (self.head.n_triangles, 3):
             raise ValueError(f"f_head_body must have shape ({self.head.n_triangles}, 3), "
@@ -1104,7 +1103,7 @@ class Swimmer:
 
     # -- diagnostics -----------------------------------------------------------------
     def record(self, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:
-        """Every per-step contract variable (flowviz.base.contract.TIME_SERIES) at state y.
+        """Every per-step contract variable (flowviz.runfile.contract.TIME_SERIES) at state y.
 
         The instantaneous solve (gamma = 0) at y with the disturbance u_d (or a lagged
         quantity, :meth:`split_lag`), the border rows evaluated at y; forces,

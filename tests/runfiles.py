@@ -15,9 +15,9 @@ import math
 import numpy as np
 import xarray as xr
 
-from flowviz.base.contract import CONVENTIONS, VARIABLES
-from flowviz.grids import rotation_z
-from flowviz.quadrature import HEAD_RULE, element_quadrature, triangle_geometry
+from flowviz.runfile.contract import CONVENTIONS, VARIABLES, rotation_z
+from flowviz.stokes.quadrature import element_quadrature, triangle_geometry
+from flowviz.stokes.rules import HEAD_RULE
 
 
 def trapezoid_weights(s: np.ndarray) -> np.ndarray:
@@ -55,7 +55,7 @@ def run_dataset(
     (Nh, 3), f_head (nt, Nh, 3) lab frame. phi defaults to the tangent angle
     of x; variables no flow needs (motor fractions, contact forces, energies)
     are zeros; s_weight defaults to the trapezoidal rule. A curved head_rule (the
-    swimmer's, flowviz.quadrature.CURVED_HEAD_RULE) needs head_semi_axes; head_area is
+    swimmer's, flowviz.stokes.rules.CURVED_HEAD_RULE) needs head_semi_axes; head_area is
     then the curved elements' areas.
     """
     t = np.asarray(times, dtype=float)

@@ -11,7 +11,7 @@ import pytest
 import xarray as xr
 from scipy.integrate import quad
 
-from flowviz.base.contract import RunFileError
+from flowviz.runfile.contract import RunFileError
 from sperm.analysis import analyze, analyze_run
 from sperm.analysis.beat import (
     TRACKED_POINTS,

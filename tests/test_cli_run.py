@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import sperm
-from flowviz.base.contract import TIME_SERIES
+from flowviz.runfile.contract import TIME_SERIES
 from sperm import io
 from sperm.cli import main
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import sperm
-from flowviz.base.contract import TIME_SERIES
+from flowviz.runfile.contract import TIME_SERIES
 from sperm import dynein, flagellum, io
 from sperm.cli import main
 from sperm.params import ParameterError

@@ -18,8 +18,8 @@ from runfiles import (
 from scipy.integrate import quad
 
 import flowviz
-from flowviz.base.contract import RunFileError
-from flowviz.grids import beat_window, comoving_frame, rotation_z, window_weights
+from flowviz.grids import beat_window, comoving_frame, window_weights
+from flowviz.runfile.contract import RunFileError, rotation_z
 from flowviz.sources import InstantFlow, instant
 
 HEAD = (0.0625, 0.0375, 0.0375)
@@ -46,7 +46,7 @@ def test_sphere_uniform_traction_matches_translating_sphere(rng):
     1280), second order in the element size (the polyhedral mesh's geometry), the
     same at r = 1.1 a, 2 a and 10 a; inside the head the field is NaN.
     """
-    from sperm.hydro.mesh import spheroid_mesh
+    from flowviz.stokes.mesh import spheroid_mesh
 
     a, center, angle = 0.5, np.array([0.1, 0.2, 0.0]), 0.4
     traction = np.array([1.0, 0.3, -0.2])
@@ -163,7 +163,7 @@ def test_no_slip_on_a_rigid_head(head1280, rng):
     vertices including both poles, edge midpoints projected on the spheroid) equals the
     rigid motion within 1% of the head speed (Nh = 1280, moved and rotated head), and
     to 1e-7 at the collocation points."""
-    from sperm.hydro.mesh import project_onto_spheroid
+    from flowviz.stokes.mesh import project_onto_spheroid
 
     hm = head1280
     u_body = np.array([1.0, 0.5, 0.0])
@@ -192,9 +192,9 @@ def test_no_slip_on_a_rigid_head(head1280, rng):
 
 def test_near_head_velocity_agrees_with_single_layer(rng):
     """The near-head rule of flowviz.sources (regular sum plus per-pair corrections) is
-    flowviz.single_layer.single_layer's, to round-off, on and near the surface."""
-    from flowviz.quadrature import single_layer
-    from sperm.hydro.mesh import spheroid_mesh
+    flowviz.stokes.single_layer.single_layer's, to round-off, on and near the surface."""
+    from flowviz.stokes.mesh import spheroid_mesh
+    from flowviz.stokes.single_layer import single_layer
 
     v, t = spheroid_mesh(HEAD, 80)
     f = rng.normal(size=(t.shape[0], 3))

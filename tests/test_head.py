@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
+from flowviz.stokes.mesh import JUNCTION_VERTEX, project_onto_spheroid
 from sperm import HEAD_MESH_SIZES, HeadModel, head_resistance, spheroid_mesh
 from sperm.hydro.exact import _SERIES_BELOW, prolate_spheroid_resistance
-from sperm.hydro.mesh import JUNCTION_VERTEX, project_onto_spheroid
 
 PAPER_HEAD = (0.0625, 0.0375, 0.0375)
 

@@ -12,7 +12,7 @@ import pytest
 import xarray as xr
 
 import sperm
-from flowviz.base.contract import TIME_SERIES
+from flowviz.runfile.contract import TIME_SERIES
 from sperm import io
 from sperm.cli import main
 from sperm.hysteresis import (

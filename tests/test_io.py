@@ -21,7 +21,14 @@ import pytest
 import xarray as xr
 
 import sperm
-from flowviz.base.contract import STATIC, TIME_SERIES, RunFileError, check_run
+from flowviz.runfile.contract import (
+    FORMAT_ATTR,
+    FORMAT_VERSION,
+    STATIC,
+    TIME_SERIES,
+    RunFileError,
+    check_run,
+)
 from sperm import io
 
 NF, NE, NV = 21, 80, 42
@@ -94,11 +101,11 @@ def test_round_trip_is_exact_and_follows_the_contract(tmp_path, params, rng):
     # global attributes: every Params field and the provenance
     for key, value in params.to_dict().items():
         np.testing.assert_array_equal(ds.attrs[key], value)
-    from flowviz.quadrature import CURVED_HEAD_RULE
+    from flowviz.stokes.rules import CURVED_HEAD_RULE
 
     assert ds.attrs["head_rule"] == CURVED_HEAD_RULE  # curved elements (docs/model.md §3.3)
     assert ds.attrs["Conventions"] == "CF-1.10"
-    assert ds.attrs[io.FORMAT_ATTR] == io.FORMAT_VERSION
+    assert ds.attrs[FORMAT_ATTR] == FORMAT_VERSION
     assert ds.attrs["sperm_version"] == sperm.__version__
     for key in ("title", "history", "git_commit", "date_created"):
         assert ds.attrs[key]
@@ -411,14 +418,14 @@ def test_files_that_are_not_runs_are_refused_by_name(tmp_path, params, rng):
         io.open_run(text)
     other = tmp_path / "other.nc"
     xr.Dataset({"a": ("t", np.arange(3.0))}).to_netcdf(other)
-    with pytest.raises(RunFileError, match=io.FORMAT_ATTR):
+    with pytest.raises(RunFileError, match=FORMAT_ATTR):
         io.open_run(other)
     with pytest.raises(FileNotFoundError):
         io.read_checkpoint(tmp_path / "nothing.nc")
     path = tmp_path / "run.nc"
     write_run(path, params, rng, n=2, flush_every=1)
     with netCDF4.Dataset(path, "a") as nc:
-        nc.setncattr(io.FORMAT_ATTR, io.FORMAT_VERSION + 1)
+        nc.setncattr(FORMAT_ATTR, FORMAT_VERSION + 1)
     with pytest.raises(RunFileError, match="format"):
         io.read_checkpoint(path)
     empty = tmp_path / "empty.nc"
@@ -434,7 +441,7 @@ CHILD = textwrap.dedent("""
     import numpy as np
     import sperm
     from sperm import io
-    from flowviz.base.contract import TIME_SERIES
+    from flowviz.runfile.contract import TIME_SERIES
 
     def record(i):
         sizes = {"s": %(nf)d, "element": %(ne)d, "xyz": 3}

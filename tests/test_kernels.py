@@ -1,4 +1,4 @@
-"""Tests of the Stokeslet kernels (flowviz.base.kernels; docs/model.md §2).
+"""Tests of the Stokeslet kernels (flowviz.stokes.kernels; docs/model.md §2).
 
 References: a plain numpy evaluation written here from stokeslet_tensor and from the
 gradient formula Eq. (2.3); fmm3dpy's Stokes FMM (a trusted peer); a fourth-order
@@ -16,7 +16,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from flowviz.base.kernels import (
+from flowviz.stokes.kernels import (
     PackedPoints,
     check_points,
     stokeslet_gradient_sum,
@@ -378,7 +378,7 @@ def test_reference_comparison_without_jit():
         import numpy as np
         import numba
         assert numba.config.DISABLE_JIT
-        from flowviz.base.kernels import (stokeslet_gradient_sum, stokeslet_matrix,
+        from flowviz.stokes.kernels import (stokeslet_gradient_sum, stokeslet_matrix,
                                      stokeslet_sum, stokeslet_sum3)
         from tests.test_kernels import (TOLERANCE, random_problem, reference_gradient,
                                         reference_sum, relative_error)
@@ -418,7 +418,7 @@ def test_reference_comparison_without_jit():
 @pytest.fixture
 def fresh_choice(monkeypatch, tmp_path):
     """A process that has not chosen its double kernel yet, with an empty cache."""
-    from flowviz.base import kernels
+    from flowviz.stokes import kernels
 
     monkeypatch.setattr(kernels, "_chosen", {})
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
@@ -455,12 +455,12 @@ def test_compiled_entry_points_are_the_serial_sums(rng, fresh_choice, monkeypatc
     """serial_sum, serial_sum3 and serial_segments_sum (the sums that compiled callers, the
     swimmer's time step, run) give stokeslet_sum, stokeslet_sum3 and stokeslet_sum_segments
     of the kernel that double_exact names (the same loops, to round-off), and numpy's."""
-    from flowviz.base.kernels import (
+    from flowviz.stokes.kernels import (
         PAD,
         Sources3,
         _pack_segments,
-        _pack_sources,
         double_exact,
+        pack_sources,
         serial_segments_sum,
         serial_sum,
         serial_sum3,
@@ -470,7 +470,7 @@ def test_compiled_entry_points_are_the_serial_sums(rng, fresh_choice, monkeypatc
     assert double_exact() == (kernel == "exact")
     x, y, f = random_problem(rng)
     out = np.empty((x.shape[0], 3))
-    serial_sum(x, _pack_sources(y, f, PAD["double"]), out, double_exact())
+    serial_sum(x, pack_sources(y, f, PAD["double"]), out, double_exact())
     np.testing.assert_allclose(out, stokeslet_sum(x, y, f, parallel=False), rtol=1e-14,
                                atol=1e-14 * np.abs(out).max())
     assert relative_error(out, reference_sum(x, y, f)) < TOLERANCE["double"]

@@ -15,10 +15,8 @@ from runfiles import run_dataset, straight_filament, tip_forces_run, trapezoid_w
 
 import flowviz
 from flowviz.average import time_average
-from flowviz.base.contract import RunFileError
-from flowviz.base.kernels import stokeslet_sum
 from flowviz.cli import main as flowviz_main
-from flowviz.grids import comoving_frame, rotation_z
+from flowviz.grids import comoving_frame
 from flowviz.moments import (
     dipole_velocity,
     lab_moments,
@@ -28,7 +26,9 @@ from flowviz.moments import (
     pusher_fraction,
     source_moments,
 )
-from flowviz.quadrature import element_quadrature
+from flowviz.runfile.contract import RunFileError, rotation_z
+from flowviz.stokes.kernels import stokeslet_sum
+from flowviz.stokes.quadrature import element_quadrature
 
 EPSILON = 0.005
 AXES = (0.0625, 0.0375, 0.0375)
@@ -123,7 +123,7 @@ def test_torque_free_arrangement_has_no_antisymmetric_dipole():
 def _head_and_filament(angle: float) -> xr.Dataset:
     """One instant: the spheroid head of 80 elements at ``angle`` with random tractions
     and a straight filament from its +x pole with random line forces."""
-    from sperm.hydro.mesh import spheroid_mesh
+    from flowviz.stokes.mesh import spheroid_mesh
 
     verts, tri = spheroid_mesh(AXES, 80)
     rot = rotation_z(angle)

@@ -1,4 +1,4 @@
-"""flowviz.base.periodic: period detection on signals with known periods (docs/model.md §10.1)."""
+"""flowviz.runfile.periodic: period detection on signals of known periods (docs/model.md §10.1)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from flowviz.base.periodic import detect_period, periodicity
+from flowviz.runfile.periodic import detect_period, periodicity
 
 S = np.linspace(0.0, 1.0, 41)
 

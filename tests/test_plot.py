@@ -12,7 +12,8 @@ import pytest
 from runfiles import pulsating_run, stokeslet_exact, tip_forces_run
 
 from flowviz.cli import main as flowviz_main
-from flowviz.grids import grid_points, plane_grid, rotation_z
+from flowviz.fields import robust_limit
+from flowviz.grids import grid_points, plane_grid, snapshot_extent
 from flowviz.plot import (
     head_outline,
     plot_decay,
@@ -20,9 +21,8 @@ from flowviz.plot import (
     plot_instantaneous,
     plot_mean,
     plot_vorticity,
-    robust_limit,
-    snapshot_extent,
 )
+from flowviz.runfile.contract import rotation_z
 
 FORCE = np.array([0.3, 1.0, 0.0])
 TIP = np.array([1.0, 0.0, 0.0])
@@ -108,7 +108,7 @@ def test_default_grid_surrounds_the_swimmer(stokeslet_run):
 
 
 def test_head_outline_is_the_spheroid_ellipse():
-    from sperm.hydro.mesh import spheroid_mesh
+    from flowviz.stokes.mesh import spheroid_mesh
 
     a1, a2 = 0.0625, 0.0375
     verts, _ = spheroid_mesh((a1, a2, a2), 320)

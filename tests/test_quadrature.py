@@ -1,4 +1,4 @@
-"""Triangle quadrature and the single layer (flowviz.quadrature, flowviz.single_layer;
+"""Triangle quadrature and the single layer (flowviz.stokes.quadrature, flowviz.stokes.single_layer;
 docs/model.md section 3), on flat and on curved elements.
 
 Exact answers: polynomial moments of a triangle, closed-form integrals of 1/|x - y|
@@ -12,19 +12,16 @@ import math
 import numpy as np
 import pytest
 
-from flowviz.base.kernels import stokeslet_sum, stokeslet_tensor
-from flowviz.quadrature import (
-    HEAD_RULE,
-    RULE_DEGREES,
-    SingleLayer,
+from flowviz.stokes.kernels import stokeslet_sum, stokeslet_tensor
+from flowviz.stokes.mesh import project_onto_spheroid, spheroid_mesh
+from flowviz.stokes.quadrature import (
     element_quadrature,
-    single_layer,
-    single_layer_matrix,
     target_rule,
     triangle_geometry,
     triangle_rule,
 )
-from sperm.hydro.mesh import project_onto_spheroid, spheroid_mesh
+from flowviz.stokes.rules import HEAD_RULE, RULE_DEGREES, NearRule
+from flowviz.stokes.single_layer import SingleLayer, single_layer, single_layer_matrix
 
 TRIANGLE = np.array([[0.1, 0.2, 0.0], [1.3, 0.1, 0.2], [0.4, 1.1, -0.3]])
 
@@ -272,7 +269,7 @@ def test_rule_kernel_same_without_jit():
     targets = [[0.5, -0.01, 0.01], [0.4, 0.3, 0.0], [1.0, 0.0, 0.0]]
     script = (
         "import json, sys, numpy as np\n"
-        "from flowviz.quadrature import target_rule\n"
+        "from flowviz.stokes.quadrature import target_rule\n"
         "tri = np.array(json.loads(sys.argv[1])); out = []\n"
         "for x in json.loads(sys.argv[2]):\n"
         "    p, w = target_rule(np.array(x), tri)\n"
@@ -307,9 +304,9 @@ def test_evaluate_equals_the_dense_matrix(head_layer, rng, monkeypatch, kernel):
     edge midpoints), 1e-3 h .. 2.5 h above it, and far; for few near targets
     (corrections target by target) and many (MID_RULE corrections element by element);
     by either double kernel. The serial evaluation is one compiled call
-    (_velocity_serial, the swimmer's u^d), the parallel one the Python orchestration of
+    (velocity_serial, the swimmer's u^d), the parallel one the Python orchestration of
     the same primitives: they agree to round-off."""
-    from flowviz.base import kernels
+    from flowviz.stokes import kernels
 
     monkeypatch.setattr(kernels, "_chosen", {"double": kernel})
     layer = head_layer
@@ -351,17 +348,15 @@ def test_evaluate_equals_the_dense_matrix(head_layer, rng, monkeypatch, kernel):
     assert np.abs(u32 - u).max() < 1e-5 * np.abs(u).max()
 
 
-def test_evaluate_gradient_is_the_derivative_of_the_velocity(head_layer, rng, monkeypatch):
+def test_evaluate_gradient_is_the_derivative_of_the_velocity(head_layer, rng):
     """The velocity gradient of evaluate (analytic Stokeslet gradient with the same
     rules) equals the 4th-order central difference of its velocity, 0.02 h .. 4 h off
     the surface and far. The rules adapt to the target, so the polar-sinh rule is
-    refined (14 x 14 nodes per panel, error ~1e-14) and targets whose stencil crosses
-    a rule threshold (D = POLAR_FACTOR h, NEAR_FACTOR h) are left out."""
-    import flowviz.quadrature as quadrature
-
-    monkeypatch.setattr(quadrature, "N_ANGULAR", 14)
-    monkeypatch.setattr(quadrature, "N_RADIAL", 14)
-    layer = head_layer
+    refined (a NearRule of 14 x 14 nodes per panel, error ~1e-14) and targets whose
+    stencil crosses a rule threshold (D = polar_factor h, near_factor h) are left out."""
+    near = NearRule(n_angular=14, n_radial=14)
+    layer = SingleLayer(head_layer.vertices, head_layer.triangles,
+                        semi_axes=head_layer.semi_axes, near=near)
     v, tri = layer.vertices, layer.triangles
     f = rng.normal(size=(layer.n_triangles, 3))
     h = float(layer.edges.max())
@@ -377,7 +372,7 @@ def test_evaluate_gradient_is_the_derivative_of_the_velocity(head_layer, rng, mo
         ratio = np.linalg.norm(stencil.reshape(-1, 1, 3) - layer.centroids, axis=2) / layer.edges
         ratio = ratio.reshape(x.shape[0], 12, -1)
         clean = np.ones(x.shape[0], dtype=bool)
-        for threshold in (quadrature.POLAR_FACTOR, quadrature.NEAR_FACTOR):
+        for threshold in (near.polar_factor, near.near_factor):
             below = ratio < threshold
             clean &= np.all(below.all(axis=1) | (~below).all(axis=1), axis=1)
         assert clean.sum() >= 8, frac
@@ -401,6 +396,14 @@ def test_evaluate_bad_input_raises(head_layer):
     with pytest.raises(ValueError, match="tractions"):
         head_layer.evaluate(x, f[:-1])
     assert head_layer.evaluate(np.zeros((0, 3)), f, gradient=True).shape == (0, 3, 3)
+    with pytest.raises(ValueError, match="near must be a NearRule"):
+        SingleLayer(head_layer.vertices, head_layer.triangles, near={"n_angular": 14})
+    with pytest.raises(ValueError, match="n_angular"):
+        NearRule(n_angular=0)
+    with pytest.raises(ValueError, match="near_factor"):
+        NearRule(near_factor=1.0)
+    with pytest.raises(ValueError, match="mid_rule"):
+        NearRule(mid_rule="gauss9")
 
 
 # -- curved elements (docs/model.md §3.3, issue 14) -------------------------------------

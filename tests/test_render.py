@@ -13,8 +13,9 @@ from runfiles import pulsating_run, run_dataset, stokeslet_exact
 from flowviz.cli import main as flowviz_main
 from flowviz.export import export_vtk
 from flowviz.fields import robust_limit
-from flowviz.grids import grid_points, plane_grid, rotation_z
+from flowviz.grids import grid_points, plane_grid
 from flowviz.render import color_limits, render_movie
+from flowviz.runfile.contract import rotation_z
 
 F0, F1 = np.array([1.0, 0.5, 0.0]), np.array([0.0, 1.0, 0.0])
 PERIOD = 1.0
@@ -121,7 +122,7 @@ def test_movie_bad_input(pulsating, far_grid, tmp_path, kw, match):
 def arc_run():
     """Three instants of a circular-arc flagellum (radius R, curvature 1/R) with a rotated,
     translated head and random tractions, tensions and normal forces."""
-    from sperm.hydro.mesh import spheroid_mesh
+    from flowviz.stokes.mesh import spheroid_mesh
 
     rng = np.random.default_rng(7)
     radius, nf, nt = 0.8, 21, 3

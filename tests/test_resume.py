@@ -16,7 +16,7 @@ import pytest
 import xarray as xr
 
 import sperm
-from flowviz.base.contract import TIME_SERIES
+from flowviz.runfile.contract import TIME_SERIES
 from sperm import io
 from sperm.sweeps import resume_run
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import sperm
-from flowviz.base.contract import check_run
-from flowviz.base.periodic import detect_period
+from flowviz.runfile.contract import check_run
+from flowviz.runfile.periodic import detect_period
 from sperm import ParameterError, Params
 from sperm.simulation import Simulation, SimulationError
 

@@ -341,9 +341,9 @@ def free_run():
 def test_free_swimmer_is_force_and_torque_free(free_run):
     """sum_i w_i f_f + sum_e a_e f_h = 0 and the torque, with the run's own weights; the
     head's torque arms are the centroids of its curved elements (the run's head_rule,
-    flowviz.single_layer.SingleLayer.element_centroids, docs/model.md §3.3)."""
-    from flowviz.quadrature import SingleLayer
+    flowviz.stokes.single_layer.SingleLayer.element_centroids, docs/model.md §3.3)."""
     from flowviz.sources import head_semi_axes
+    from flowviz.stokes.single_layer import SingleLayer
 
     _, ds = free_run
     w, area = ds.s_weight.values, ds.head_area.values
@@ -381,7 +381,7 @@ def test_no_slip_on_the_head(free_run):
     sol = sw.solve(phi, n_plus, n_minus, x0, lag)
     f_h = sw.head_traction(sol)  # body frame
     xb = (sol.x - x0) @ sol.rotation + sw.junction
-    from flowviz.base.kernels import stokeslet_matrix
+    from flowviz.stokes.kernels import stokeslet_matrix
 
     points, forces = sw.head_sources(xb, sol.f_flagellum @ sol.rotation)  # docs §7.3
     a_hf = stokeslet_matrix(head.collocation, points) @ forces.ravel()
@@ -641,7 +641,7 @@ def test_inverse3_inverts_badly_scaled_matrices(rng):
 def test_border_weights_are_the_adjoint_of_the_flagellum_to_head_rule(rng):
     """sum_j g_k,j . f_j = sum_j w_j b_k,j . f_j - q_k . (A_hf f) for any f (docs §7.3):
     the border rows apply the transpose of the junction rule's sources (A_hf)."""
-    from flowviz.base.kernels import stokeslet_sum
+    from flowviz.stokes.kernels import stokeslet_sum
     from sperm import flagellum
     from sperm.hydro.coupling import ez_cross
     from sperm.swimmer import rotation

@@ -3,7 +3,7 @@
 Each check ties a full nonlinear run of sperm.simulate to an independent part of the
 package: the linear stability of the straight swimmer (sperm.analysis.stability,
 paper section III A), the beat metrics of sperm.analyze, the flow fields of flowviz
-read from the run file, and the run file contract (flowviz.base.contract). The runs are
+read from the run file, and the run file contract (flowviz.runfile.contract). The runs are
 coarse (Nf = 41, Nh = 80 or 320); the shared beating runs are session fixtures of
 tests/conftest.py, written once per session into a temporary directory.
 """
@@ -19,12 +19,11 @@ import xarray as xr
 
 import flowviz
 import sperm
-from flowviz.base.contract import check_run
-from flowviz.grids import rotation_z
+from flowviz.runfile.contract import check_run, rotation_z
+from flowviz.stokes.mesh import project_onto_spheroid
 from sperm import Params
 from sperm.analysis import analyze_run
 from sperm.analysis.stability import dominant_eigenvalue, hopf_threshold
-from sperm.hydro.mesh import project_onto_spheroid
 
 # -- 1. linear stability vs the nonlinear run (paper section III A) ---------------------------
 #: spherical head of the linear stability problem (Stokes drag 6 pi R, 8 pi R^3)

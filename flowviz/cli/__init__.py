@@ -1,14 +1,14 @@
 """The ``flowviz`` command: one module per sub-command in this package.
 
 Each sub-command module defines ``add_parser(subparsers)`` (see
-flowviz.base.cliframe); bad input prints one line and exits with status 2.
+flowviz.cli.frame); bad input prints one line and exits with status 2.
 """
 
 from __future__ import annotations
 
 import sys
 
-from flowviz.base.cliframe import run_program
+from flowviz.cli.frame import run_program
 
 #: sub-command modules, in the order shown by ``flowviz --help``
 COMMANDS = ["field", "decay", "multipoles", "plot", "movie", "export"]

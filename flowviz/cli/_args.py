@@ -41,7 +41,7 @@ def add_selection_options(p: argparse.ArgumentParser) -> None:
 
 def add_beat_window_options(p: argparse.ArgumentParser) -> None:
     """--period, --n-periods and --transient: the whole beats a beat average uses
-    (flowviz.base.periodic; ``flowviz decay`` and ``flowviz multipoles``)."""
+    (flowviz.runfile.periodic; ``flowviz decay`` and ``flowviz multipoles``)."""
     p.add_argument("--period", type=float, default=None,
                    help="beat period in tau0 (default: detected from phi)")
     p.add_argument("--n-periods", type=int, default=None,

@@ -33,8 +33,8 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from flowviz.base.io import open_run
     from flowviz.decay import decay_fit
+    from flowviz.runfile.reader import open_run
 
     ds = open_run(args.run)
     fits = decay_fit(ds, args.r_min, args.r_max, args.n_r, time=args.time, period=args.period,

@@ -29,9 +29,9 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from flowviz.base.io import open_run
     from flowviz.export import export_vtk
     from flowviz.fields import select_times
+    from flowviz.runfile.reader import open_run
 
     ds = open_run(args.run)
     grid = selection(ds, args)[2] if args.field else None

@@ -15,8 +15,8 @@ from datetime import UTC, datetime
 import numpy as np
 
 from flowviz import __version__
-from flowviz.base.contract import CONVENTIONS
 from flowviz.cli._args import add_selection_options, refuse_existing, run_command, time_window
+from flowviz.runfile.contract import CONVENTIONS
 
 QUANTITY_CHOICES = ("velocity", "vorticity")
 
@@ -98,9 +98,9 @@ def _create(path: str, grid, targets, quantities, precision: str, run: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    from flowviz.base.io import open_run
     from flowviz.fields import Targets, iter_frames, select_times
     from flowviz.grids import comoving_frame
+    from flowviz.runfile.reader import open_run
 
     out_path = args.output
     refuse_existing(out_path, args.overwrite)

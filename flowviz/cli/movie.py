@@ -65,8 +65,8 @@ def add_parser(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
-    from flowviz.base.io import open_run
     from flowviz.render import render_movie
+    from flowviz.runfile.reader import open_run
 
     refuse_existing(args.output, args.overwrite)
     ds = open_run(args.run)

@@ -8,7 +8,7 @@ lazily so that importing one analysis does not import the others.
 
 from __future__ import annotations
 
-from flowviz.base.lazy import lazy_exports
+from flowviz.runfile.lazy import lazy_exports
 
 #: public name -> module that defines it
 _LAZY = {

@@ -3,7 +3,7 @@
 Paper, section III B ("Nonlinear dynamics, waveforms, and trajectory
 analysis"); the definitions and formulas are in docs/model.md §10. Every
 metric is taken over the whole beats [beat_edges[0], beat_edges[-1]] that
-flowviz.base.periodic finds after the transient.
+flowviz.runfile.periodic finds after the transient.
 
 The head path is analysed in the frame of its mean swimming direction e_par
 (the unit vector of the head's displacement over the whole beats) and

@@ -1,6 +1,6 @@
 """The analyses of one run: ``analyze(ds) -> dict`` of the paper's beat metrics.
 
-Combines the period detection (flowviz.base.periodic) on the curvature, the head
+Combines the period detection (flowviz.runfile.periodic) on the curvature, the head
 path metrics (sperm.analysis.beat), the PCA of the curvature
 (sperm.analysis.pca) and the energy budget and efficiency
 (sperm.analysis.energy), all over the whole beats after the transient
@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowviz.base import checks
-from flowviz.base.contract import RunFileError, check_run
-from flowviz.base.periodic import Periodicity, periodicity
+from flowviz.runfile import checks
+from flowviz.runfile.contract import RunFileError, check_run
+from flowviz.runfile.periodic import Periodicity, periodicity
 from sperm.analysis.beat import (
     TRACKED_POINTS,
     HeadPath,
@@ -185,7 +185,7 @@ def tracked_path(x, head_center, head_angle, semi_axes, track: str) -> np.ndarra
 def _beats(ds, name: str, transient: float | None):
     """(t, arrays, kappa, beat) of a checked run: its times, the ANALYSIS_VARIABLES as
     float64 arrays, the curvature and its periodicity after ``transient``
-    (flowviz.base.periodic); beat is the reason instead where the records cannot be
+    (flowviz.runfile.periodic); beat is the reason instead where the records cannot be
     analysed (too short, not finite). RunFileError if time does not increase."""
     t = np.asarray(ds["time"].values, dtype=np.float64)
     arrays = {v: np.asarray(ds[v].values, dtype=np.float64) for v in ANALYSIS_VARIABLES}
@@ -217,7 +217,7 @@ def analyze_run(
         Motor correlation time in seconds, > 0, for the frequency in Hz (default 0.04).
     transient : float or None
         Time (units of tau0) discarded at the start; None finds the transient
-        automatically (flowviz.base.periodic; docs/model.md §10.1).
+        automatically (flowviz.runfile.periodic; docs/model.md §10.1).
     track : str
         The point of the head whose path gives the speed, amplitude and
         concavity: one of TRACKED_POINTS, default "junction" (the article's head
@@ -231,7 +231,7 @@ def analyze_run(
 
     Raises
     ------
-    flowviz.base.contract.RunFileError (a ValueError)
+    flowviz.runfile.contract.RunFileError (a ValueError)
         Naming a missing variable or attribute; ValueError for a bad tau0 or transient.
     """
     checks.positive("tau0", tau0)
@@ -316,7 +316,7 @@ def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = Non
 
     Raises
     ------
-    flowviz.base.contract.RunFileError (a ValueError)
+    flowviz.runfile.contract.RunFileError (a ValueError)
         As :func:`analyze_run`.
     """
     return analyze_run(source, tau0=tau0, transient=transient, track=track).summary()

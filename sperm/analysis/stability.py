@@ -55,7 +55,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from flowviz.base import checks
+from flowviz.runfile import checks
 from sperm import dynein
 from sperm.hydro.exact import prolate_spheroid_resistance
 from sperm.params import ParameterError, Params

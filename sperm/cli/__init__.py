@@ -1,14 +1,14 @@
 """The ``sperm`` command: one module per sub-command in this package.
 
 Each sub-command module defines ``add_parser(subparsers)`` (see
-flowviz.base.cliframe); bad parameters print one line and exit with status 2.
+flowviz.cli.frame); bad parameters print one line and exit with status 2.
 """
 
 from __future__ import annotations
 
 import sys
 
-from flowviz.base.cliframe import run_program
+from flowviz.cli.frame import run_program
 
 #: sub-command modules, in the order shown by ``sperm --help``
 COMMANDS = ["run", "resume", "sweep", "hysteresis", "stability", "analyze", "demo"]

@@ -69,7 +69,7 @@ CHOICE_OPTIONS = (
     ("--hydrodynamics", "hydrodynamics", "nonlocal or local (resistive force theory)"),
     ("--scheme", "scheme", "time-stepping scheme (sperm.steppers)"),
     ("--disturbance-rule", "disturbance_rule", "triangle rule of the head's single layer at "
-     "the flagellum in u^d (flowviz.quadrature.RULE_DEGREES)"),
+     "the flagellum in u^d (flowviz.stokes.rules.RULE_DEGREES)"),
 )
 
 

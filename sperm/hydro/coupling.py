@@ -19,8 +19,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flowviz.base import checks
-from flowviz.base.kernels import PAD, Sources3, _pack_sources, double_exact, serial_sum, serial_sum3
+from flowviz.runfile import checks
+from flowviz.stokes.kernels import (
+    PAD,
+    Sources3,
+    double_exact,
+    pack_sources,
+    serial_sum,
+    serial_sum3,
+)
 
 __all__ = [
     "JUNCTION_GAUSS",
@@ -29,6 +36,8 @@ __all__ = [
     "MIRROR_TOL",
     "HeadCoupling",
     "JunctionRule",
+    "body_points",
+    "border_weights",
     "ez_cross",
     "mirror_plan",
 ]
@@ -274,7 +283,7 @@ def _traction_core(x, x0, R, f, v_t0, v_n0, omega, junction, node_weight, panel_
                    nonlocal_, exact):
     """:meth:`HeadCoupling.traction` in one compiled call: the body-frame sources of
     A_hf f_f (:meth:`JunctionRule.sources`), their Stokeslet sum at the collocation
-    points (flowviz.base.kernels.serial_sum, ``exact`` its double kernel; zero if not
+    points (flowviz.stokes.kernels.serial_sum, ``exact`` its double kernel; zero if not
     ``nonlocal_``), the slip (:func:`_slip`) and the product with A_hh^-1 (``a_inv``, or
     its float32 copy; mirror-reduced by ``b`` and the plan of :func:`mirror_plan`, in
     the same precision, :func:`_mirror_matvec`); (Nh, 3), body frame. x, f (Nf, 3) lab
@@ -282,9 +291,9 @@ def _traction_core(x, x0, R, f, v_t0, v_n0, omega, junction, node_weight, panel_
     nh = collocation.shape[0]
     incident = np.zeros((nh, 3))
     if nonlocal_:
-        points = _rule_points(_body_points(x, x0, R, junction), panel_sigma)
+        points = _rule_points(body_points(x, x0, R, junction), panel_sigma)
         forces = _rule_forces(_to_body(f, R), node_weight, panel_split)
-        serial_sum(collocation, _pack_sources(points, forces, _PAD), incident, exact)
+        serial_sum(collocation, pack_sources(points, forces, _PAD), incident, exact)
     u = _slip(scale, v_t0, v_n0, omega, spin, incident)
     return _mirror_matvec(b, keep, partner, sign, zero, a_inv, u).reshape((nh, 3))
 
@@ -293,15 +302,15 @@ def _traction_core(x, x0, R, f, v_t0, v_n0, omega, junction, node_weight, panel_
 def _border_sums_core(x, x0, R, junction, panel_sigma, packed, exact):
     """:meth:`HeadCoupling.border_sums` (A_hf nonlocal) in one compiled call: the rule's
     points in the body frame and the three sums at the packed q_k sources
-    (flowviz.base.kernels.serial_sum3), (3, Nf + Q, 3)."""
-    points = _rule_points(_body_points(x, x0, R, junction), panel_sigma)
+    (flowviz.stokes.kernels.serial_sum3), (3, Nf + Q, 3)."""
+    points = _rule_points(body_points(x, x0, R, junction), panel_sigma)
     out = np.zeros((3, points.shape[0], 3))
     serial_sum3(points, packed, out, exact)
     return out
 
 
 @njit(cache=True)
-def _body_points(x, x0, R, junction):
+def body_points(x, x0, R, junction):
     """Points x (Nf, 3) in the head's body frame, R^T (x - x0) + x_junction (docs §7.3):
     :func:`_to_body` of x - x0, plus the junction."""
     out = _to_body(x - x0, R)
@@ -312,7 +321,7 @@ def _body_points(x, x0, R, junction):
 
 
 @njit(cache=True)
-def _border_weights(p, t0, n0, x, x0, s_weight, node_weight, panel_split, R):
+def border_weights(p, t0, n0, x, x0, s_weight, node_weight, panel_split, R):
     """w_j g_k(x_j) (3, Nf, 3) of :meth:`HeadCoupling.border_weights` from the sums
     P_k (3, Nf + Q, 3) at the points of :meth:`JunctionRule.sources` (body frame).
 
@@ -406,7 +415,7 @@ class HeadCoupling:
     def body_points(self, sol) -> np.ndarray:
         """Flagellum points of a solution in the head's body frame, R^T (x - x0) + x_junction,
         (Nf, 3)."""
-        return _body_points(sol.x, sol.x0, sol.rotation, self.junction)
+        return body_points(sol.x, sol.x0, sol.rotation, self.junction)
 
     def border_sums(self, R, x, x0) -> np.ndarray:
         """The sums P_k (3, Nf + Q, 3) of the border rows at the points of
@@ -414,7 +423,7 @@ class HeadCoupling:
 
         P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
         operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1: the three
-        sums at the same pairs in one pass (flowviz.base.kernels.stokeslet_sum3), at
+        sums at the same pairs in one pass (flowviz.stokes.kernels.stokeslet_sum3), at
         the sources packed once (:attr:`q_sources`). R, x, x0 as in :meth:`border_weights`.
         """
         if not self.nonlocal_:
@@ -447,7 +456,7 @@ class HeadCoupling:
         (3, Nf, 3) float array
             w_j g_k(x_j), lab frame; S R is :attr:`resistance`.
         """
-        return _border_weights(self.border_sums(R, x, x0), t[0], n[0], x, x0, s_weight,
+        return border_weights(self.border_sums(R, x, x0), t[0], n[0], x, x0, s_weight,
                                self.rule.node_weight, self.rule.panel_split, R)
 
     def traction(self, sol, precision: str = "double") -> np.ndarray:

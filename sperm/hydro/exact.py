@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from flowviz.base import checks
+from flowviz.runfile import checks
 
 __all__ = ["SpheroidResistance", "prolate_spheroid_resistance"]
 

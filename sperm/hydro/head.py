@@ -6,7 +6,7 @@ vector f_j per element e_j (paper Eq. (27); docs/model.md section 3):
 
     sum_j A_ij f_j = w_i,     A_ij = int_{e_j} G(x_i - y) dS(y)   (3 x 3 blocks),
 
-where G is the Stokeslet without 1/(8 pi mu) (flowviz.base.kernels) and w the
+where G is the Stokeslet without 1/(8 pi mu) (flowviz.stokes.kernels) and w the
 velocity scaled as in docs/model.md Eq. (1.1): w = (Sp^4/xi_perp) u in the
 swimmer's units, w = 8 pi mu u in a resistance problem (section 3.1).
 
@@ -14,7 +14,7 @@ Curved elements (default, issue 14; docs/model.md §3.3, Eqs. (3.3b)-(3.3d)):
 e_j is the radial projection P(T_j) of the mesh's flat triangle T_j onto the
 spheroid, so the elements tile the true surface exactly and the traction is
 constant on each; the integrals use the flat triangle as parameter plane
-(flowviz.single_layer.SingleLayer with ``semi_axes``). Collocation: x_i = P(c_i),
+(flowviz.stokes.single_layer.SingleLayer with ``semi_axes``). Collocation: x_i = P(c_i),
 the image of the flat centroid (``collocation``). Traction integrals (force,
 torque) are over the curved elements: areas a_j = int_{e_j} dS and torque arms
 the element centroids int_{e_j} y dS / a_j, by the head rule (the run file's
@@ -27,7 +27,7 @@ order in h), and the resistance errors by 6-40x (torques) and 24-6500x
 
 A (3Nh x 3Nh, body frame: centre at the origin, major axis along e_x, junction
 at the +x pole vertex) is assembled once per mesh by
-flowviz.single_layer.SingleLayer.matrix. A uniform normal traction makes no flow
+flowviz.stokes.single_layer.SingleLayer.matrix. A uniform normal traction makes no flow
 on a closed surface, so A n ~ 0: A is deflated to A + n (a n)^T (a the areas,
 n the elements' mean unit normals; section 3.4), which is well
 conditioned and has the same solutions for velocities in the range of A up to
@@ -43,14 +43,15 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-from flowviz.base import checks
-from flowviz.quadrature import CURVED_SUFFIX, HEAD_RULE, SingleLayer
-from sperm.hydro.mesh import (
+from flowviz.runfile import checks
+from flowviz.stokes.mesh import (
     JUNCTION_VERTEX,
     check_semi_axes,
     project_onto_spheroid,
     spheroid_mesh,
 )
+from flowviz.stokes.rules import CURVED_SUFFIX, HEAD_RULE
+from flowviz.stokes.single_layer import SingleLayer
 
 __all__ = ["HeadModel", "UnitResponses", "head_resistance"]
 
@@ -81,7 +82,7 @@ class HeadModel:
     Parameters
     ----------
     semi_axes : (a1, a2, a3), a1 >= a2 = a3 > 0, major axis along e_x
-    n_triangles : Nh, one of sperm.params.HEAD_MESH_SIZES
+    n_triangles : Nh, one of flowviz.stokes.mesh.HEAD_MESH_SIZES
     curved : True (default): the elements are the flat triangles' radial projections
         onto the spheroid; False: the flat triangles (the inscribed polyhedron, the
         model before issue 14, kept for comparison)
@@ -89,7 +90,7 @@ class HeadModel:
     Attributes
     ----------
     semi_axes : tuple of 3 floats
-    vertices : (Nv, 3) float64, triangles : (Nh, 3) int32  (sperm.hydro.mesh)
+    vertices : (Nv, 3) float64, triangles : (Nh, 3) int32  (flowviz.stokes.mesh)
     centroids : (Nh, 3) element centroids int_e y dS / a_e, the torque arms (the flat
         centroids if not curved)
     normals : (Nh, 3) the elements' mean outward unit normals (flat normals if not curved)
@@ -99,9 +100,9 @@ class HeadModel:
     A : (3Nh, 3Nh) single-layer matrix (nearly singular: A n ~ 0, section 3.4)
     A_deflated : A + n (a n)^T, invertible; lu its LU factors (scipy.linalg.lu_factor);
         A_inv its explicit inverse and A_inv32 in float32 (formed on first use)
-    rule : name of the regular triangle rule (flowviz.quadrature.HEAD_RULE)
+    rule : name of the regular triangle rule (flowviz.stokes.rules.HEAD_RULE)
     head_rule : the run file's head_rule, rule + CURVED_SUFFIX if curved
-    layer : the flowviz.single_layer.SingleLayer of the mesh
+    layer : the flowviz.stokes.single_layer.SingleLayer of the mesh
     """
 
     def __init__(self, semi_axes, n_triangles: int, curved: bool = True) -> None:
@@ -217,7 +218,7 @@ class HeadModel:
         """int_head G(x - y) f(y) dS(y) at body-frame targets (M, 3), no 1/(8 pi mu).
 
         Accurate on the surface (collocation points, edges, vertices including the
-        junction), near it and far from it: flowviz.single_layer.SingleLayer.evaluate,
+        junction), near it and far from it: flowviz.stokes.single_layer.SingleLayer.evaluate,
         the package's one near-surface single layer (docs/model.md section 3.5);
         ``parallel=False`` for the serial kernel inside a time step. ``rule`` names
         the regular rule of the elements that are not near a target (default

@@ -7,7 +7,7 @@ the fluid,
     L[f](s) = (1/xi_perp) n n.f + (1/xi_par) t t.f,
     K[f](s) = int_0^1 [ G(R) f(s') - (I + t t)(s) f(s) / |s - s'| ] ds',   R = x(s) - x(s'),
 
-where G(R) = (I + Rhat Rhat)/|R| is the Stokeslet of flowviz.base.kernels (the one
+where G(R) = (I + Rhat Rhat)/|R| is the Stokeslet of flowviz.stokes.kernels (the one
 implementation of the kernel, used here through serial_sum / stokeslet_matrix).
 
 Discretisation of K (docs/model.md §6.2). With sigma = s' - s the integrand is
@@ -35,11 +35,11 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from flowviz.base.kernels import (
-    _EXTENT_MAX,
+from flowviz.stokes.kernels import (
+    EXTENT_MAX,
     PAD,
-    _pack_sources,
     double_exact,
+    pack_sources,
     serial_sum,
     stokeslet_matrix,
 )
@@ -52,6 +52,7 @@ __all__ = [
     "balance_projections",
     "local_operator",
     "local_resistance",
+    "nonlocal_core",
     "nonlocal_matrix",
     "nonlocal_operator",
 ]
@@ -157,10 +158,10 @@ def _self_and_end_terms(phi, f, self_sum, w, d1w, k):
 
 
 @njit(cache=True, error_model="numpy")
-def _nonlocal_core(x, phi, f, w, self_sum, d1w, exact):
+def nonlocal_core(x, phi, f, w, self_sum, d1w, exact):
     """K[f] (Nf, 3) of :func:`nonlocal_operator` in one compiled call, arguments checked by
     the caller: the Stokeslet sum of the point forces w_j f_j at the grid points by the
-    serial kernel (flowviz.base.kernels.serial_sum, ``exact`` its double kernel; it
+    serial kernel (flowviz.stokes.kernels.serial_sum, ``exact`` its double kernel; it
     skips j = i), then :func:`_self_and_end_terms`."""
     nf = x.shape[0]
     wf = np.empty((nf, 3))
@@ -168,14 +169,14 @@ def _nonlocal_core(x, phi, f, w, self_sum, d1w, exact):
         for a in range(3):
             wf[j, a] = w[j] * f[j, a]
     k = np.empty((nf, 3))
-    serial_sum(x, _pack_sources(x, wf, _PAD), k, exact)
+    serial_sum(x, pack_sources(x, wf, _PAD), k, exact)
     _self_and_end_terms(phi, f, self_sum, w, d1w, k)
     return k
 
 
 def nonlocal_args(nf: int) -> tuple:
     """(w, S, D1 weights) of the grid of Nf points: the constant arguments of
-    :func:`_nonlocal_core` after x, phi, f (cached per Nf)."""
+    :func:`nonlocal_core` after x, phi, f (cached per Nf)."""
     return flagellum.s_weight(nf), _self_sum(nf), flagellum.first_derivative(nf).weights
 
 
@@ -185,16 +186,16 @@ def nonlocal_operator(x: np.ndarray, phi: np.ndarray, f: np.ndarray) -> np.ndarr
     x : (Nf, 3) centreline positions (sperm.flagellum.shape), below 2^50 in magnitude;
     phi : (Nf,) tangent angles (t and kappa = phi_s); f : (Nf, 3) force per length on
     the fluid. The Stokeslet part is the serial kernel of
-    flowviz.base.kernels.stokeslet_sum (serial_sum), which skips the coincident pair
-    j = i; one compiled call (:func:`_nonlocal_core`).
+    flowviz.stokes.kernels.stokeslet_sum (serial_sum), which skips the coincident pair
+    j = i; one compiled call (:func:`nonlocal_core`).
     """
     phi = _check_phi(phi)
     nf = phi.shape[0]
     x = _check_field("x", x, nf)
     f = _check_field("f", f, nf)
-    if np.abs(x).max() > _EXTENT_MAX:
+    if np.abs(x).max() > EXTENT_MAX:
         raise ValueError(f"x must be below 2^50 in magnitude, got {np.abs(x).max():.3g}")
-    return _nonlocal_core(x, phi, f, *nonlocal_args(nf), double_exact())
+    return nonlocal_core(x, phi, f, *nonlocal_args(nf), double_exact())
 
 
 def nonlocal_matrix(x: np.ndarray, phi: np.ndarray, planar: bool = False) -> np.ndarray:

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowviz.base import checks
+from flowviz.runfile import checks
 
 __all__ = ["Periodicity", "detect_period", "periodicity"]
 

@@ -4,9 +4,9 @@ The bottom layer shared by the head's boundary elements (sperm.hydro.head) and
 by flowviz's near-head flows, so it imports nothing from ``sperm``. This
 module makes quadrature points and weights (docs/model.md, sections 3.3 and
 3.5): the symmetric triangle rules, the polar-sinh near-singular rule and the
-mapping of both onto curved elements. The single layer that applies them,
-`SingleLayer` (and `single_layer`, `single_layer_matrix`), lives in
-flowviz.single_layer and is importable from here as before.
+mapping of both onto curved elements. The single layer that applies them is
+flowviz.stokes.single_layer; the rules' names and settings (HEAD_RULE,
+RULE_DEGREES, NEAR_FACTOR, ...) are flowviz.stokes.rules.
 
 Curved elements (``semi_axes`` given): the element is the radial projection
 P(T) of the flat triangle T onto the ellipsoid sum_i (x_i/a_i)^2 = 1, with
@@ -53,20 +53,19 @@ import math
 import numpy as np
 from numba import njit
 
-from flowviz.base import checks
-from flowviz.base.kernels import check_points
+from flowviz.runfile import checks
+from flowviz.stokes.kernels import check_points
+from flowviz.stokes.rules import (
+    CURVED_SUFFIX,
+    HEAD_RULE,
+    N_ANGULAR,
+    N_RADIAL,
+    PANEL,
+    head_rule_parts,
+)
 
 __all__ = [
-    "CURVED_HEAD_RULE",
-    "CURVED_SUFFIX",
-    "HEAD_RULE",
-    "MID_RULE",
-    "NEAR_FACTOR",
-    "ON_SURFACE",
-    "POLAR_FACTOR",
-    "RULE_DEGREES",
     "element_quadrature",
-    "head_rule_parts",
     "target_rule",
     "triangle_geometry",
     "triangle_rule",
@@ -128,40 +127,13 @@ _RULES = {
     ),
 }
 
-#: polynomial degree integrated exactly by each rule
-RULE_DEGREES = {"centroid": 1, "strang3": 2, "dunavant6": 4, "radon7": 5, "dunavant16": 8}
-
-#: the rule used on head elements (regular integrands)
-HEAD_RULE = "radon7"
-#: a head rule ending in CURVED_SUFFIX is used on elements curved onto the head's spheroid
-#: (head_rule_parts); the swimmer's run files have head_rule = HEAD_RULE + CURVED_SUFFIX
-CURVED_SUFFIX = "/spheroid"
-#: the head rule of the swimmer's curved elements, written to run files as `head_rule`
-CURVED_HEAD_RULE = HEAD_RULE + CURVED_SUFFIX
 #: the axes argument of the numba kernels for flat elements
 _FLAT = np.zeros(3)
-
-#: a target at D < NEAR_FACTOR h from an element's centroid (h its longest edge) gets
-#: MID_RULE on that element, and `target_rule` if D < POLAR_FACTOR h
-NEAR_FACTOR = 2.5
-POLAR_FACTOR = 1.2
-MID_RULE = "dunavant16"
-
-#: Gauss-Legendre nodes per panel of the polar-sinh rule (angular s, radial t)
-N_ANGULAR = 6
-N_RADIAL = 6
-#: longest panel in the sinh variables s and t (the integrands have poles at +-i pi/2)
-PANEL = 2.0
 
 #: a target closer to an element's plane than this fraction of its edge is on the plane
 _ON_PLANE = 1e-10
 #: curved elements: a polar-sinh centre within _SNAP d of a corner is moved onto it
 _SNAP = 0.2
-
-#: a target within ON_SURFACE * (shortest edge) of a regular quadrature point is on the
-#: surface for SingleLayer.evaluate: its near elements' regular rules are left out of
-#: the sum instead of subtracted (the subtraction would cancel catastrophically)
-ON_SURFACE = 1e-6
 
 
 def triangle_rule(name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -240,18 +212,6 @@ def element_quadrature(vertices, triangles, rule: str = HEAD_RULE,
         normals = np.repeat(triangle_geometry(v, t)["normals"], bary.shape[0], axis=0)
         _map_to_ellipsoid(points, weights, normals, axes)
     return points, weights
-
-
-def head_rule_parts(name: str) -> tuple[str, bool]:
-    """(triangle rule name, curved) of a head rule: "radon7" (flat elements) or
-    "radon7" + CURVED_SUFFIX (elements curved onto the head's spheroid, the run
-    file's head_rule since issue 14; docs/model.md §3.3)."""
-    if not isinstance(name, str):
-        raise ValueError(f"rule must be a string, got {name!r}")
-    curved = name.endswith(CURVED_SUFFIX)
-    base = name[: -len(CURVED_SUFFIX)] if curved else name
-    triangle_rule(base)
-    return base, curved
 
 
 def _check_axes(semi_axes) -> np.ndarray:
@@ -554,19 +514,3 @@ def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_R
     zero = np.zeros(1, np.int64)
     pts, wts, _ = _rules(x, tri[None], zero, zero, n_angular, n_radial, axes)
     return pts, wts
-
-
-# -- the single layer, in flowviz.single_layer ----------------------------------------
-
-#: names defined in flowviz.single_layer and importable from here as before
-_LAYER_NAMES = ("PARALLEL_MIN_TARGETS", "SingleLayer", "single_layer", "single_layer_matrix")
-
-
-def __getattr__(name: str):
-    """``from flowviz.quadrature import SingleLayer`` (and the other _LAYER_NAMES): the
-    single layer moved to flowviz.single_layer, which imports this module (PEP 562)."""
-    if name in _LAYER_NAMES:
-        from flowviz import single_layer
-
-        return getattr(single_layer, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -4,7 +4,7 @@ Bottom layer: imports nothing from either package (nor numpy), so every module
 may use it. Each check returns the value in plain Python form (int, float or
 the option itself) or raises ``error`` with a message that names the parameter
 and its valid range. ``error`` is ValueError unless the caller raises a subclass
-of its own (``sperm.ParameterError``, ``flowviz.base.contract.RunFileError``).
+of its own (``sperm.ParameterError``, ``flowviz.runfile.contract.RunFileError``).
 
 Python and numpy integers are integers; Python and numpy integers and floats
 are numbers; booleans (Python or numpy) are neither.

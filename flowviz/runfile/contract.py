@@ -194,7 +194,7 @@ def run_attrs(params: Mapping[str, Any], *, title: str, head_rule: str,
     title : str
         The file's ``title``.
     head_rule : str
-        The triangle rule of the head's elements (``flowviz.quadrature.HEAD_RULE``).
+        The triangle rule of the head's elements (``flowviz.stokes.rules.HEAD_RULE``).
     **provenance
         ``history``, ``source``, versions, commit, date of creation: written after the
         title, in the order given.

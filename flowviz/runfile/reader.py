@@ -2,7 +2,7 @@
 
 flowviz needs nothing from a run but its netCDF file (docs/dataset.md); this
 module opens one (or takes an xarray Dataset already open) and checks it with
-flowviz.base.contract.check_run, so that a file that is not a run, or lacks part of
+flowviz.runfile.contract.check_run, so that a file that is not a run, or lacks part of
 what a flow needs, fails with an error naming what is missing.
 """
 
@@ -13,7 +13,7 @@ from collections.abc import Iterable
 
 import xarray as xr
 
-from flowviz.base.contract import RunFileError, check_run
+from flowviz.runfile.contract import RunFileError, check_run
 
 __all__ = ["FLOW_ATTRS", "FLOW_VARIABLES", "PERIOD_VARIABLES", "open_run"]
 
@@ -63,7 +63,7 @@ def open_run(
     ------
     FileNotFoundError
         If the path does not exist.
-    flowviz.base.contract.RunFileError (a ValueError)
+    flowviz.runfile.contract.RunFileError (a ValueError)
         If the file is not netCDF, or lacks a variable or attribute, naming them.
     """
     if isinstance(source, xr.Dataset):

@@ -6,10 +6,9 @@ surface, near it, far), velocity and gradient, and its dense matrix: used by
 the swimmer's head (sperm.hydro.head) and by flowviz's near-head flows
 (flowviz.sources); docs/model.md sections 3.3, 3.5 and 11.2. The rules it
 applies per (target, element) pair, the triangle rules, the polar-sinh
-near-singular rule and the curved elements' mapping, are flowviz.quadrature's;
-the rule constants (NEAR_FACTOR, POLAR_FACTOR, N_ANGULAR, N_RADIAL, ...) are
-read from there at call time. ``from flowviz.quadrature import SingleLayer``
-keeps working (re-exported lazily).
+near-singular rule and the curved elements' mapping, are flowviz.stokes.quadrature's;
+their settings (NEAR_FACTOR, POLAR_FACTOR, N_ANGULAR, N_RADIAL, ...) are the layer's
+`NearRule` (flowviz.stokes.rules), fixed when it is built.
 """
 
 from __future__ import annotations
@@ -21,10 +20,9 @@ import numpy as np
 import scipy.sparse
 from numba import njit
 
-from flowviz import quadrature as _quadrature
-from flowviz.base import checks
-from flowviz.base.kernels import (
-    _EXTENT_MAX,
+from flowviz.runfile import checks
+from flowviz.stokes.kernels import (
+    EXTENT_MAX,
     PAD,
     PackedPoints,
     _abs_max,
@@ -45,25 +43,25 @@ from flowviz.base.kernels import (
     stokeslet_sum_packed,
     stokeslet_sum_segments,
 )
-from flowviz.quadrature import (
+from flowviz.stokes.quadrature import (
     _FLAT,
-    CURVED_SUFFIX,
-    HEAD_RULE,
-    MID_RULE,
-    PANEL,
     _check_axes,
     _check_mesh,
     _gauss,
     _rules,
     _target_rule_core,
     element_quadrature,
-    head_rule_parts,
     triangle_geometry,
 )
+from flowviz.stokes.rules import CURVED_SUFFIX, HEAD_RULE, PANEL, NearRule, head_rule_parts
 
-__all__ = ["PARALLEL_MIN_TARGETS", "SingleLayer", "single_layer", "single_layer_matrix"]
-
-
+__all__ = [
+    "PARALLEL_MIN_TARGETS",
+    "SingleLayer",
+    "single_layer",
+    "single_layer_matrix",
+    "velocity_serial",
+]
 
 
 _PAD_DOUBLE, _PAD_SINGLE = PAD["double"], PAD["single"]
@@ -81,7 +79,7 @@ def _is_near(x, i, centroids, edges, e, factor):
 
 def _near_pair_loop(target_range):
     """The near-pair search with ``target_range`` = range (serial) or prange
-    (flowviz.base.kernels.serial_and_parallel compiles both)."""
+    (flowviz.stokes.kernels.serial_and_parallel compiles both)."""
 
     def near_pair_kernel(x, centroids, edges, center, reach, factor):
         """(target, element) pairs with D = |x - centroid| < factor h, sorted by target, and D / h.
@@ -147,7 +145,7 @@ def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners
                     regular_points, regular_weights, mid_points, mid_weights, s_nodes, s_weights,
                     t_nodes, t_weights, centre, scale, pad, axes):
     """The near-pair correction sources of target x[i] (its pairs lo:hi) for
-    SingleLayer.evaluate, as one (6, n') array in the layout of flowviz.kernels
+    SingleLayer.evaluate, as one (6, n') array in the layout of flowviz.stokes.kernels
     (rows y_x, y_y, y_z, f_x, f_y, f_z; coordinates (y - centre) scale; n' the
     multiple of ``pad`` above n, padded with sources of zero force).
 
@@ -226,9 +224,9 @@ def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners
 def _correction_loop(target_range):
     """The loop of SingleLayer.evaluate's near-pair corrections over near targets,
     with ``target_range`` = range (serial) or prange (numba threads; compiled by
-    flowviz.base.kernels.serial_and_parallel): target
+    flowviz.stokes.kernels.serial_and_parallel): target
     j = targets[j] with pairs starts[j]:starts[j + 1] sums over its _target_sources,
-    its velocity into velocity[j] (flowviz.kernels.block_sum) or, with ``gradient``,
+    its velocity into velocity[j] (flowviz.stokes.kernels.block_sum) or, with ``gradient``,
     its gradient into grad[j] (block_gradient); t holds the targets in the kernels'
     coordinates (x - centre) scale, the sums are in those coordinates (``single``:
     float32 arithmetic)."""
@@ -255,7 +253,7 @@ _NEAR_PAIRS_SERIAL, _CORRECTIONS_SERIAL = _NEAR_PAIRS[False], _CORRECTIONS[False
 
 
 @njit(cache=True, error_model="numpy")
-def _velocity_serial(x, f, exact, out, centroids, edges, center, reach, near_factor,
+def velocity_serial(x, f, exact, out, centroids, edges, center, reach, near_factor,
                      polar_factor, limit2, points, packed, weights, q, corners, mid_points,
                      mid_weights, correction_points, correction_weights, s_nodes, s_weights,
                      t_nodes, t_weights, axes):
@@ -263,7 +261,7 @@ def _velocity_serial(x, f, exact, out, centroids, edges, center, reach, near_fac
     (the swimmer's u^d, docs/model.md §7.4): the same steps and primitives in the same
     order, so the same numbers to the last bit. x (M, 3) targets and f (Nh, 3) tractions,
     checked by the caller, all coordinates below 2^50 (kernel scale 1); ``exact`` the
-    double kernel (flowviz.base.kernels.double_exact); out (M, 3) receives u. The other
+    double kernel (flowviz.stokes.kernels.double_exact); out (M, 3) receives u. The other
     arguments are SingleLayer._serial_plan's."""
     m, nh = x.shape[0], f.shape[0]
     pair_target, pair_element, ratio = _NEAR_PAIRS_SERIAL(x, centroids, edges, center, reach,
@@ -343,6 +341,7 @@ class SingleLayer:
     rule : name of the regular rule (triangle_rule), default HEAD_RULE; a name
         ending in CURVED_SUFFIX (a run file's head_rule) needs ``semi_axes``
     semi_axes : None (flat triangles, default) or the ellipsoid's (a1, a2, a3)
+    near : the near-field settings, a NearRule (default: the package's, NearRule())
 
     Attributes
     ----------
@@ -354,9 +353,15 @@ class SingleLayer:
     element_normals : (Nh, 3) the unit mean normal int_e n dS / |int_e n dS|
         (the flat normals if flat)
     semi_axes : None or the tuple (a1, a2, a3)
+    near : the NearRule
     """
 
-    def __init__(self, vertices, triangles, rule: str = HEAD_RULE, semi_axes=None) -> None:
+    def __init__(self, vertices, triangles, rule: str = HEAD_RULE, semi_axes=None,
+                 near: NearRule | None = None) -> None:
+        near = NearRule() if near is None else near
+        if not isinstance(near, NearRule):
+            raise ValueError(f"near must be a NearRule, got {near!r}")
+        self.near = near
         rule, curved = head_rule_parts(rule)
         if curved and semi_axes is None:
             raise ValueError(f"rule = {rule + CURVED_SUFFIX!r} needs the ellipsoid's semi_axes")
@@ -378,7 +383,7 @@ class SingleLayer:
         self.points, self.weights = element_quadrature(self.vertices, self.triangles, rule,
                                                        self.semi_axes)
         self._mid_points, self._mid_weights = element_quadrature(
-            self.vertices, self.triangles, MID_RULE, self.semi_axes
+            self.vertices, self.triangles, near.mid_rule, self.semi_axes
         )
         self._corners = self.vertices[self.triangles]
         self._packed_points = PackedPoints(self.points)  # the regular rule's, packed once
@@ -407,7 +412,7 @@ class SingleLayer:
         # no centroid is near a target farther than _reach from _center
         self._center = self.centroids.mean(axis=0)
         self._reach = float(np.linalg.norm(self.centroids - self._center, axis=1).max()
-                            + _quadrature.NEAR_FACTOR * self.edges.max()) * (1.0 + 1e-12)
+                            + near.near_factor * self.edges.max()) * (1.0 + 1e-12)
         # sparse (3 Nh q, 3 Nh) sum over each element's quadrature points with their weights
         q = self._q
         column = 3 * np.arange(nh)[:, None, None] + np.arange(3)[None, None, :]
@@ -428,15 +433,15 @@ class SingleLayer:
         """(target, element) pairs, sorted by target, with D < NEAR_FACTOR h; and D / h."""
         kernel = _NEAR_PAIRS[x.shape[0] >= PARALLEL_MIN_TARGETS]
         return kernel(x, self.centroids, self.edges, self._center, self._reach,
-                      _quadrature.NEAR_FACTOR)
+                      self.near.near_factor)
 
     def _near_blocks(self, x, pair_target, pair_element, ratio) -> np.ndarray:
         """(P, 3, 3) blocks int_e G(x - y) dS of near pairs: polar-sinh or MID_RULE."""
         blocks = np.empty((pair_target.shape[0], 3, 3))
-        polar = ratio < _quadrature.POLAR_FACTOR
+        polar = ratio < self.near.polar_factor
         pt, pe = pair_target[polar], pair_element[polar]
-        pts, wts, offsets = _rules(x, self._corners, pt, pe, _quadrature.N_ANGULAR,
-                                   _quadrature.N_RADIAL, self._axes)
+        pts, wts, offsets = _rules(x, self._corners, pt, pe, self.near.n_angular,
+                                   self.near.n_radial, self._axes)
         blocks[polar] = _pair_blocks(x, pt, pts, wts, offsets)
         mid = ~polar
         if np.any(mid):
@@ -476,18 +481,18 @@ class SingleLayer:
         The single layer of paper Eq. (eq:discrBI) for piecewise-constant tractions
         f (Nh, 3), no 1/(8 pi mu) factor (docs/model.md sections 2, 3.5 and 11.2):
         an (M, 3) array, or with ``gradient`` the (M, 3, 3) array [i, a, b] =
-        d u_a / d x_b (flowviz.kernels.stokeslet_gradient_sum). Targets may lie
+        d u_a / d x_b (flowviz.stokes.kernels.stokeslet_gradient_sum). Targets may lie
         anywhere: on the surface (centroids, edges, vertices such as the junction
         pole), close to it, or far. It equals ``matrix(targets) @ f`` to round-off.
 
         Evaluation by corrections: the regular rule over all elements at all targets
-        (one kernel call, ``parallel`` and ``precision`` as in flowviz.kernels);
+        (one kernel call, ``parallel`` and ``precision`` as in flowviz.stokes.kernels);
         then for every near pair (D < NEAR_FACTOR h) its rule (MID_RULE, or the
         polar-sinh rule for D < POLAR_FACTOR h) minus its regular rule, each near
         target's sources built and summed in cache (_target_sources, one loop over
         the near targets, _CORRECTIONS); MID_RULE pairs go element by element
         instead (every pair summing over its element's shared correction sources,
-        one segmented call, flowviz.kernels.stokeslet_sum_segments) when fewer
+        one segmented call, flowviz.stokes.kernels.stokeslet_sum_segments) when fewer
         elements than targets have them (many targets, as on flowviz grids). A
         target within ON_SURFACE times the
         shortest edge of a regular quadrature point (on the surface), where the
@@ -495,7 +500,7 @@ class SingleLayer:
         of its far elements and the rules of its near ones.
 
         The serial double-precision velocity (``parallel=False``, as in the swimmer's
-        time step) runs these steps in one compiled call, `_velocity_serial` with
+        time step) runs these steps in one compiled call, `velocity_serial` with
         :meth:`serial_plan`, which the swimmer's u^d calls too (docs/model.md §7.4).
         """
         x = check_points("targets", targets)
@@ -509,9 +514,9 @@ class SingleLayer:
         checks.precision(precision)
         if not isinstance(parallel, bool | np.bool_):
             raise ValueError(f"parallel must be True or False, got {parallel!r}")
-        if not (gradient or parallel) and precision == "double" and _abs_max(x) <= _EXTENT_MAX:
+        if not (gradient or parallel) and precision == "double" and _abs_max(x) <= EXTENT_MAX:
             out = np.empty((x.shape[0], 3))
-            _velocity_serial(x, f, double_exact(), out, *self.serial_plan())
+            velocity_serial(x, f, double_exact(), out, *self.serial_plan())
             return out
         kernel = functools.partial(stokeslet_gradient_sum if gradient else stokeslet_sum,
                                    precision=precision)
@@ -537,7 +542,7 @@ class SingleLayer:
                 out[regular] = regular_rule(x[regular])
         if pair_target.size == 0:
             return out
-        polar = ratio < _quadrature.POLAR_FACTOR
+        polar = ratio < self.near.polar_factor
         by_element = _mid_by_element(pair_target, pair_element, polar, on_surface,
                                      x.shape[0], self.n_triangles)
         if by_element.any():
@@ -548,14 +553,14 @@ class SingleLayer:
         return out
 
     def serial_plan(self) -> tuple:
-        """The mesh's arguments of the compiled serial velocity (_velocity_serial, after
-        x, f, exact, out): geometry, packed regular points, rules, and the rule
-        constants of flowviz.quadrature read now (as `evaluate` reads them per call)."""
-        s_nodes, s_weights = _gauss(_quadrature.N_ANGULAR)
-        t_nodes, t_weights = _gauss(_quadrature.N_RADIAL)
-        limit = _quadrature.ON_SURFACE * self._shortest_edge
+        """The mesh's arguments of the compiled serial velocity (velocity_serial, after
+        x, f, exact, out): geometry, packed regular points, rules, and the settings of
+        its NearRule."""
+        s_nodes, s_weights = _gauss(self.near.n_angular)
+        t_nodes, t_weights = _gauss(self.near.n_radial)
+        limit = self.near.on_surface * self._shortest_edge
         return (self.centroids, self.edges, self._center, self._reach,
-                float(_quadrature.NEAR_FACTOR), float(_quadrature.POLAR_FACTOR), limit * limit,
+                float(self.near.near_factor), float(self.near.polar_factor), limit * limit,
                 self.points, self._packed_points.packed, self.weights, self._q, self._corners,
                 self._mid_points, self._mid_weights, self._correction_points,
                 self._mid_correction[1], s_nodes, s_weights, t_nodes, t_weights, self._axes)
@@ -570,9 +575,9 @@ class SingleLayer:
         Only polar pairs are searched: a point of element e lies within 2 h_e / 3 of
         its centroid, so such a target is at D < POLAR_FACTOR h_e from it.
         """
-        limit = _quadrature.ON_SURFACE * self._shortest_edge
+        limit = self.near.on_surface * self._shortest_edge
         return _on_surface_loop(x, self.points, self._q, pair_target, pair_element,
-                                ratio < _quadrature.POLAR_FACTOR, limit * limit)
+                                ratio < self.near.polar_factor, limit * limit)
 
     def _add_mid_corrections(self, x, f, pair_target, pair_element, segments_kernel,
                              out) -> None:
@@ -598,8 +603,8 @@ class SingleLayer:
         xs = x[targets]
         centre, scale = kernel_frame(xs, self.vertices, precision)
         t = (xs - centre) * scale
-        s_nodes, s_weights = _gauss(_quadrature.N_ANGULAR)
-        t_nodes, t_weights = _gauss(_quadrature.N_RADIAL)
+        s_nodes, s_weights = _gauss(self.near.n_angular)
+        t_nodes, t_weights = _gauss(self.near.n_radial)
         velocity = np.empty((0 if gradient else targets.size, 3))
         grad = np.empty((targets.size if gradient else 0, 3, 3))
         _CORRECTIONS[parallel](
@@ -685,7 +690,7 @@ def _pair_blocks(targets, pair_target, pts, wts, offsets) -> np.ndarray:
     """(P, 3, 3) blocks sum_k w_k G(x_p - y_k) over each pair's points offsets[p]:offsets[p+1].
 
     Pairs are sorted by target and every pair owns at least one point; the kernel
-    is flowviz.kernels.stokeslet_matrix, one call per target.
+    is flowviz.stokes.kernels.stokeslet_matrix, one call per target.
     """
     n_pairs = pair_target.shape[0]
     blocks = np.empty((n_pairs, 3, 3))

@@ -28,7 +28,7 @@ plain sum at points packed once with changing forces (PackedPoints). The segment
 sums, each target over its own segment of the sources (packed segment by segment), so
 that many small near-field sums are one kernel call; block_sum and block_gradient are
 the same per-target sums for loops that build every target's own sources in cache
-(flowviz.quadrature, flowviz.sources).
+(flowviz.stokes.quadrature, flowviz.sources).
 """
 
 from __future__ import annotations
@@ -39,10 +39,11 @@ import numpy as np
 from numba import config, float32, float64, njit, prange, types
 from numba.extending import intrinsic
 
-from flowviz.base import checks
+from flowviz.runfile import checks
 
 __all__ = [
     "DOUBLE_KERNELS",
+    "EXTENT_MAX",
     "PAD",
     "PackedPoints",
     "Sources3",
@@ -55,6 +56,7 @@ __all__ = [
     "finish_block",
     "kernel_frame",
     "measure_double_kernels",
+    "pack_sources",
     "serial_and_parallel",
     "serial_segments_sum",
     "serial_sum",
@@ -78,7 +80,7 @@ _D2_MIN = 1e-36
 """Smallest nonzero |r|^2 for which the fast kernels use the single-precision estimate
 of 1/|r|; a target with a pair closer than that is recomputed by the exact kernel."""
 _D2_MIN_F32 = np.float32(_D2_MIN)
-_EXTENT_MAX = 2.0**50
+EXTENT_MAX = 2.0**50
 """Coordinates larger than this are scaled by a power of two (exactly) before the
 double-precision kernels run, so that |r|^2 < 1e36 stays within float32 range."""
 
@@ -578,7 +580,7 @@ def block_sum(out, j, t, s, single):
     in float32 with the exact double fallback. s holds the rows (y_x, y_y, y_z, f_x,
     f_y, f_z) and t the target in the kernels' coordinates ((x - centre) scale, see
     _prepare), n' a multiple of PAD[precision] (sources of zero force as padding).
-    For loops that build every target's own sources in cache (flowviz.quadrature,
+    For loops that build every target's own sources in cache (flowviz.stokes.quadrature,
     flowviz.sources), instead of storing them for stokeslet_sum_segments."""
     if single:
         u0, u1, u2, bad = _target_sum_f32(float32(t[0]), float32(t[1]), float32(t[2]),
@@ -802,7 +804,7 @@ _SEGMENTS_ESTIMATE, _SEGMENTS_EXACT = (_LOOPS[False][("segments sum", "estimate"
 def serial_sum(t, s, out, exact):
     """The serial double-precision loop of :func:`stokeslet_sum` for compiled callers
     (the swimmer's time step, docs/model.md §7.4): t (M, 3) targets and s (6, N')
-    sources packed by _pack_sources (PAD["double"]), unscaled (all coordinates below
+    sources packed by pack_sources (PAD["double"]), unscaled (all coordinates below
     2^50, as a swimmer's are); out (M, 3). ``exact`` picks the kernel
     (:func:`double_exact`); the arguments are not checked."""
     if exact:
@@ -979,7 +981,7 @@ def _prepare(targets, points, forces, precision, parallel):
     so that their rounding to float32 is relative to the extent of the point set.
     """
     x, x_extent, y, y_extent, f = _validate(targets, points, forces, precision, parallel)
-    s64 = _pack_sources(y, f, PAD[precision])
+    s64 = pack_sources(y, f, PAD[precision])
     if x.size == 0 or y.shape[0] == 0:
         dtype = _DTYPE[precision]
         return x.astype(dtype), s64.astype(dtype), x, s64, 1.0
@@ -993,7 +995,7 @@ def _prepare(targets, points, forces, precision, parallel):
 
 
 @njit(cache=True)
-def _pack_sources(y, f, pad):
+def pack_sources(y, f, pad):
     """(3 + k, N') rows (y_x, y_y, y_z, f columns) of the N points y (N, 3) and their
     forces f (N, k), padded to N' (a multiple of ``pad``) by sources of zero force at
     y_0 (they add exactly zero), so that the vectorised loop has no scalar remainder."""
@@ -1033,7 +1035,7 @@ def _frame(x, x_extent, y, y_extent, precision):
     non-empty targets x and points y of largest absolute coordinates x_extent, y_extent."""
     if precision == "double":
         extent = max(x_extent, y_extent)
-        if extent <= _EXTENT_MAX:
+        if extent <= EXTENT_MAX:
             return np.zeros(3), 1.0
         centre = np.zeros(3)
     else:
@@ -1156,14 +1158,14 @@ class Sources3:
             raise ValueError(f"forces must have one row per point ({y.shape[0]}), "
                              f"got {f.shape[0]}")
         #: (12, N') points and forces, padded as in _prepare
-        self.packed = _pack_sources(y, f, PAD["double"])
+        self.packed = pack_sources(y, f, PAD["double"])
         self.points = y
 
 
 class PackedPoints:
     """Source points checked and packed once, for double-precision Stokeslet sums with
     changing forces at fixed points (the head's quadrature points in the swimmer's
-    time step, flowviz.single_layer.SingleLayer.evaluate): :func:`stokeslet_sum_packed`.
+    time step, flowviz.stokes.single_layer.SingleLayer.evaluate): :func:`stokeslet_sum_packed`.
 
     Parameters
     ----------
@@ -1178,7 +1180,7 @@ class PackedPoints:
     def __init__(self, points: np.ndarray) -> None:
         y, self.extent = _points_and_extent("points", points)
         #: (6, N') points and zero forces, padded as in _prepare
-        self.packed = _pack_sources(y, np.zeros((y.shape[0], 3)), PAD["double"])
+        self.packed = pack_sources(y, np.zeros((y.shape[0], 3)), PAD["double"])
         self.points = y
 
 

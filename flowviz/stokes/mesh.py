@@ -20,10 +20,10 @@ import math
 
 import numpy as np
 
-from flowviz.base import checks
-from sperm.params import HEAD_MESH_SIZES
+from flowviz.runfile import checks
 
 __all__ = [
+    "HEAD_MESH_SIZES",
     "JUNCTION_VERTEX",
     "check_semi_axes",
     "icosphere",
@@ -31,6 +31,8 @@ __all__ = [
     "spheroid_mesh",
 ]
 
+#: the mesh sizes Nh offered: an icosahedron subdivided k = 1..4 times (Nh = 20 4^k)
+HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 #: index of the vertex at the +x pole (+a1, 0, 0), the junction with the flagellum
 JUNCTION_VERTEX = 0
 #: index of the vertex at the -x pole (-a1, 0, 0)
@@ -136,7 +138,7 @@ def spheroid_mesh(semi_axes, n_triangles: int) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     semi_axes : (a1, a2, a3) with a1 >= a2 = a3 > 0; major axis along e_x
-    n_triangles : Nh, one of sperm.params.HEAD_MESH_SIZES (20 4^k, k = 1..4)
+    n_triangles : Nh, one of HEAD_MESH_SIZES (20 4^k, k = 1..4)
 
     Body frame: centre at the origin, vertex JUNCTION_VERTEX = 0 at the pole
     (+a1, 0, 0) (the junction with the flagellum) and vertex 11 at (-a1, 0, 0);
