@@ -29,7 +29,6 @@ from flowviz.runfile.contract import rotation_z
 from flowviz.sources import instant
 
 __all__ = [
-    "FRAMES",
     "PLANES",
     "BeatWindow",
     "ComovingFrame",
@@ -45,7 +44,6 @@ __all__ = [
     "window_weights",
 ]
 
-FRAMES = checks.FRAMES
 #: plane name -> (first axis, second axis, normal axis) as component indices
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
 _AXIS = "xyz"

@@ -61,6 +61,7 @@ import numpy as np
 import xarray as xr
 
 from flowviz.grids import beat_window, comoving_frame, window_weights
+from flowviz.runfile import checks
 from flowviz.runfile.contract import rotation_z
 from flowviz.runfile.reader import FLOW_ATTRS, FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.sources import head_semi_axes
@@ -145,8 +146,7 @@ def dipole_velocity(D, points, prefactor: float = 1.0) -> np.ndarray:
     (M, 3) velocities.
     """
     D = np.asarray(D, dtype=float)
-    if D.shape != (3, 3):
-        raise ValueError(f"D must be a 3 x 3 tensor, got shape {D.shape}")
+    checks.shape("D", D, (3, 3))
     x = np.asarray(points, dtype=float).reshape(-1, 3)
     r = np.linalg.norm(x, axis=1)
     if np.any(r == 0):

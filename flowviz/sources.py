@@ -481,11 +481,8 @@ def head_semi_axes(attrs) -> tuple[float, float, float] | None:
     if "head_semi_axes" not in attrs:
         raise ValueError(f"run attribute head_rule = {attrs['head_rule']!r} (curved head "
                          "elements) needs the attribute head_semi_axes")
-    axes = np.asarray(attrs["head_semi_axes"], dtype=float).reshape(-1)
-    if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
-        raise ValueError(f"run attribute head_semi_axes = {attrs['head_semi_axes']!r} must be "
-                         "three positive numbers")
-    return (float(axes[0]), float(axes[1]), float(axes[2]))
+    return checks.semi_axes("run attribute head_semi_axes",
+                            np.ravel(attrs["head_semi_axes"]))
 
 
 @functools.lru_cache(maxsize=4)

@@ -195,13 +195,8 @@ class Params:
     mu_a_t0: float = 0.0
 
     def __post_init__(self) -> None:
-        try:
-            axes = tuple(float(a) for a in self.head_semi_axes)
-        except (TypeError, ValueError):
-            raise ParameterError(
-                f"head_semi_axes = {self.head_semi_axes!r} must be three positive finite numbers"
-            ) from None
-        object.__setattr__(self, "head_semi_axes", axes)
+        object.__setattr__(self, "head_semi_axes", checks.semi_axes(
+            "head_semi_axes", self.head_semi_axes, prolate=True, error=ParameterError))
         for name in ("Nf", "Nh", "save_every", "seed"):
             value = getattr(self, name)
             if checks.is_integer(value):
@@ -244,13 +239,8 @@ class Params:
             raise ParameterError(
                 f"Nh = {self.Nh!r} is not an offered head mesh size {HEAD_MESH_SIZES}"
             )
-        axes = self.head_semi_axes
-        if len(axes) != 3 or not all(math.isfinite(a) and a > 0 for a in axes):
-            raise ParameterError(f"head_semi_axes = {axes!r} must be three positive finite numbers")
-        if not (axes[0] >= axes[1] and abs(axes[1] - axes[2]) <= 1e-12 * axes[1]):
-            raise ParameterError(
-                f"head_semi_axes = {axes!r} must describe a prolate spheroid a1 >= a2 = a3"
-            )
+        checks.semi_axes("head_semi_axes", self.head_semi_axes, prolate=True,
+                         error=ParameterError)
         checks.choice("base", self.base, BASE_CONDITIONS, error=ParameterError)
         checks.choice("hydrodynamics", self.hydrodynamics, HYDRODYNAMICS, error=ParameterError)
         if not isinstance(self.scheme, str) or not self.scheme:

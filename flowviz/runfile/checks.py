@@ -7,7 +7,8 @@ and its valid range. ``error`` is ValueError unless the caller raises a subclass
 of its own (``sperm.ParameterError``, ``flowviz.runfile.contract.RunFileError``).
 
 Python and numpy integers are integers; Python and numpy integers and floats
-are numbers; booleans (Python or numpy) are neither.
+are numbers; booleans (Python or numpy) are neither, and only they pass
+:func:`boolean`. Arrays are checked by their ``shape`` attribute only.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numbers
 __all__ = [
     "FRAMES",
     "PRECISIONS",
+    "boolean",
     "choice",
     "frame",
     "integer",
@@ -27,6 +29,8 @@ __all__ = [
     "number",
     "positive",
     "precision",
+    "semi_axes",
+    "shape",
 ]
 
 #: the floating-point precisions of the Stokeslet sums
@@ -84,6 +88,50 @@ def number(name: str, value, lo: float = -_INF, hi: float = _INF, *, lo_open: bo
 def positive(name: str, value, *, error: type[Exception] = ValueError) -> float:
     """A finite number > 0 (:func:`number` on (0, inf))."""
     return number(name, value, 0.0, _INF, lo_open=True, error=error)
+
+
+def boolean(name: str, value, *, error: type[Exception] = ValueError) -> bool:
+    """``value`` as a bool if it is a Python or numpy bool (not 0 or 1, nor a string);
+    ``error`` naming ``name`` otherwise."""
+    kind = type(value)
+    if not (isinstance(value, bool) or (kind.__module__ == "numpy"
+                                        and kind.__name__ in ("bool", "bool_"))):
+        raise error(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def shape(name: str, array, expected: tuple, *, error: type[Exception] = ValueError):
+    """``array`` if its shape is ``expected``, a tuple whose entries are lengths (int)
+    or names of free lengths (str, e.g. ``("n", 3)``: any number of rows of 3);
+    ``error`` naming ``name``, the shape wanted and the shape given otherwise."""
+    got = getattr(array, "shape", None)
+    if got is None or len(got) != len(expected) or any(
+        not isinstance(want, str) and length != want
+        for length, want in zip(got, expected, strict=True)
+    ):
+        wanted = "(" + ", ".join(str(want) for want in expected) + ("," * (len(expected) == 1))
+        raise error(f"{name} must have shape {wanted}), got "
+                    f"{type(array).__name__ if got is None else tuple(got)}")
+    return array
+
+
+def semi_axes(name: str, value, *, prolate: bool = False,
+              error: type[Exception] = ValueError) -> tuple[float, float, float]:
+    """The semi-axes (a1, a2, a3) of an ellipsoid sum_i (x_i / a_i)^2 = 1 as floats: three
+    finite numbers > 0; with ``prolate``, those of a prolate spheroid about its first
+    axis, a1 >= a2 = a3 (a2 = a3 to 1e-12 relative, the head of docs/model.md §3.1).
+    ``error`` naming ``name`` and the condition otherwise."""
+    try:
+        values = tuple(value)
+    except TypeError:  # not a sequence
+        values = ()
+    if len(values) != 3 or not all(is_number(a) and math.isfinite(a) and a > 0
+                                   for a in values):
+        raise error(f"{name} = {value!r} must be three positive finite numbers (a1, a2, a3)")
+    a1, a2, a3 = (float(a) for a in values)
+    if prolate and (abs(a2 - a3) > 1e-12 * a2 or a1 < a2):
+        raise error(f"{name} = {value!r} must describe a prolate spheroid a1 >= a2 = a3 > 0")
+    return a1, a2, a3
 
 
 def choice(name: str, value, options, *, error: type[Exception] = ValueError):

@@ -72,8 +72,6 @@ __all__ = [
     "stokeslet_tensor",
 ]
 
-PRECISIONS = checks.PRECISIONS
-"""Valid values of the ``precision`` argument."""
 _DTYPE = {"double": np.float64, "single": np.float32}
 
 _D2_MIN = 1e-36
@@ -105,8 +103,7 @@ def check_points(name: str, a: np.ndarray, ncols: int = 3) -> np.ndarray:
 def _points_and_extent(name, a, ncols=3):
     """check_points and the largest absolute coordinate (one pass over the array)."""
     arr = np.asarray(a)
-    if arr.ndim != 2 or arr.shape[1] != ncols:
-        raise ValueError(f"{name} must have shape (n, {ncols}), got {arr.shape}")
+    checks.shape(name, arr, ("n", ncols))
     if arr.dtype.kind not in "iuf":
         raise ValueError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
     arr = np.ascontiguousarray(arr, dtype=np.float64)
@@ -1013,8 +1010,7 @@ def pack_sources(y, f, pad):
 
 
 def _check_parallel(parallel) -> None:
-    if not isinstance(parallel, bool | np.bool_):
-        raise ValueError(f"parallel must be True or False, got {parallel!r}")
+    checks.boolean("parallel", parallel)
 
 
 def _validate(targets, points, forces, precision, parallel):
@@ -1150,8 +1146,7 @@ class Sources3:
 
     def __init__(self, points: np.ndarray, forces: np.ndarray) -> None:
         f = np.asarray(forces)
-        if f.ndim != 3 or f.shape[0] != 3 or f.shape[2] != 3:
-            raise ValueError(f"forces must have shape (3, n, 3), got {f.shape}")
+        checks.shape("forces", f, (3, "n", 3))
         y, self.extent = _points_and_extent("points", points)
         f = check_points("forces", f.transpose(1, 0, 2).reshape(-1, 9), 9)  # row j: f_0,j..f_2,j
         if f.shape[0] != y.shape[0]:

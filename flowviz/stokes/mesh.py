@@ -25,7 +25,6 @@ from flowviz.runfile import checks
 __all__ = [
     "HEAD_MESH_SIZES",
     "JUNCTION_VERTEX",
-    "check_semi_axes",
     "icosphere",
     "project_onto_spheroid",
     "spheroid_mesh",
@@ -37,24 +36,6 @@ HEAD_MESH_SIZES = (80, 320, 1280, 5120)
 JUNCTION_VERTEX = 0
 #: index of the vertex at the -x pole (-a1, 0, 0)
 _REAR_VERTEX = 11
-
-
-def check_semi_axes(semi_axes) -> tuple[float, float, float]:
-    """Validate prolate semi-axes (a1 >= a2 = a3 > 0); return them as floats, else ValueError."""
-    axes = np.asarray(semi_axes, dtype=object)
-    if axes.shape != (3,):
-        raise ValueError(f"semi_axes must be three numbers (a1, a2, a3), got {semi_axes!r}")
-    if not all(checks.is_number(value) for value in axes):
-        raise ValueError(f"semi_axes must be three numbers, got {semi_axes!r}")
-    values = [float(value) for value in axes]
-    a1, a2, a3 = values
-    if not all(math.isfinite(a) and a > 0 for a in values):
-        raise ValueError(f"semi_axes = {semi_axes!r} must be positive finite numbers")
-    if abs(a2 - a3) > 1e-12 * a2 or a1 < a2:
-        raise ValueError(
-            f"semi_axes = {semi_axes!r} must describe a prolate spheroid a1 >= a2 = a3 > 0"
-        )
-    return a1, a2, a3
 
 
 def _check_size(n_triangles) -> int:
@@ -145,7 +126,7 @@ def spheroid_mesh(semi_axes, n_triangles: int) -> tuple[np.ndarray, np.ndarray]:
     vertices lie on the spheroid; outward-oriented triangles; equal-area latitude
     map (module docstring).
     """
-    a1, a2, _ = check_semi_axes(semi_axes)
+    a1, a2, _ = checks.semi_axes("semi_axes", semi_axes, prolate=True)
     level = round(math.log(_check_size(n_triangles) / 20, 4))
     sphere, triangles = icosphere(level)
     cos_theta = np.clip(sphere[:, 0], -1.0, 1.0)
@@ -168,7 +149,7 @@ def spheroid_mesh(semi_axes, n_triangles: int) -> tuple[np.ndarray, np.ndarray]:
 
 def project_onto_spheroid(points, semi_axes) -> np.ndarray:
     """Radial projection x / sqrt(x^2/a1^2 + (y^2 + z^2)/a2^2) of points (n, 3) on the spheroid."""
-    a1, a2, _ = check_semi_axes(semi_axes)
+    a1, a2, _ = checks.semi_axes("semi_axes", semi_axes, prolate=True)
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or not np.all(np.isfinite(p)):
         raise ValueError(f"points must be a finite (n, 3) array, got shape {p.shape}")

@@ -208,17 +208,10 @@ def element_quadrature(vertices, triangles, rule: str = HEAD_RULE,
     points = np.matmul(bary, v[t]).reshape(-1, 3)
     weights = (areas[:, None] * w[None, :]).reshape(-1)
     if semi_axes is not None:
-        axes = _check_axes(semi_axes)
+        axes = np.array(checks.semi_axes("semi_axes", semi_axes))
         normals = np.repeat(triangle_geometry(v, t)["normals"], bary.shape[0], axis=0)
         _map_to_ellipsoid(points, weights, normals, axes)
     return points, weights
-
-
-def _check_axes(semi_axes) -> np.ndarray:
-    axes = np.asarray(semi_axes, dtype=np.float64)
-    if axes.shape != (3,) or not np.all(np.isfinite(axes)) or np.any(axes <= 0):
-        raise ValueError(f"semi_axes must be three positive finite numbers, got {semi_axes!r}")
-    return axes
 
 
 # -- curved elements: the radial projection onto an ellipsoid -----------------------
@@ -505,11 +498,10 @@ def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_R
         (element_quadrature), whose corners must lie on the ellipsoid
     """
     _check_orders(n_angular, n_radial)
-    axes = None if semi_axes is None else _check_axes(semi_axes)
+    axes = None if semi_axes is None else np.array(checks.semi_axes("semi_axes", semi_axes))
     x = check_points("target", np.reshape(np.asarray(target, dtype=np.float64), (1, 3)))
     tri = check_points("corners", corners)
-    if tri.shape[0] != 3:
-        raise ValueError(f"corners must have shape (3, 3), got {tri.shape}")
+    checks.shape("corners", tri, (3, 3))
     triangle_geometry(tri, np.array([[0, 1, 2]]))
     zero = np.zeros(1, np.int64)
     pts, wts, _ = _rules(x, tri[None], zero, zero, n_angular, n_radial, axes)

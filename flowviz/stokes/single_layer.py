@@ -45,7 +45,6 @@ from flowviz.stokes.kernels import (
 )
 from flowviz.stokes.quadrature import (
     _FLAT,
-    _check_axes,
     _check_mesh,
     _gauss,
     _rules,
@@ -372,9 +371,8 @@ class SingleLayer:
         self.areas = geometry["areas"]
         self.normals = geometry["normals"]
         self.edges = geometry["edges"]
-        self.semi_axes = None if semi_axes is None else tuple(float(a) for a in
-                                                              _check_axes(semi_axes))
-        self._axes = _FLAT if semi_axes is None else _check_axes(semi_axes)
+        self.semi_axes = None if semi_axes is None else checks.semi_axes("semi_axes", semi_axes)
+        self._axes = _FLAT if semi_axes is None else np.array(self.semi_axes)
         if semi_axes is not None:
             level = np.sum((self.vertices / self._axes) ** 2, axis=1)
             if np.abs(level - 1.0).max() > 1e-9:
@@ -509,11 +507,9 @@ class SingleLayer:
             raise ValueError(
                 f"tractions has {f.shape[0]} rows but the mesh has {self.n_triangles} triangles"
             )
-        if not isinstance(gradient, bool | np.bool_):
-            raise ValueError(f"gradient must be True or False, got {gradient!r}")
+        checks.boolean("gradient", gradient)
         checks.precision(precision)
-        if not isinstance(parallel, bool | np.bool_):
-            raise ValueError(f"parallel must be True or False, got {parallel!r}")
+        checks.boolean("parallel", parallel)
         if not (gradient or parallel) and precision == "double" and _abs_max(x) <= EXTENT_MAX:
             out = np.empty((x.shape[0], 3))
             velocity_serial(x, f, double_exact(), out, *self.serial_plan())

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flowviz.runfile import checks
+
 __all__ = [
     "CONCAVITY_TOL",
     "MODE_ROTATION_MAX",
@@ -374,8 +376,7 @@ def travelling_wave(t, kappa, s, period: float, t0: float, t1: float) -> Wave:
     t = np.asarray(t, dtype=np.float64)
     kappa = np.asarray(kappa, dtype=np.float64)
     s = np.asarray(s, dtype=np.float64)
-    if kappa.shape != (t.size, s.size):
-        raise ValueError(f"kappa must have shape (len(t), len(s)) = ({t.size}, {s.size})")
+    checks.shape("kappa", kappa, (t.size, s.size))
     if not (math.isfinite(period) and period > 0):
         raise ValueError(f"period = {period!r} must be positive and finite")
     inside = (t >= t0) & (t <= t1)

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flowviz.runfile import checks
+
 __all__ = [
     "EnergyBudget",
     "energy_budget",
@@ -123,9 +125,7 @@ def head_axial_drag(Sp: float, xi_perp: float, head_semi_axes) -> float:
     """
     from sperm.hydro.exact import prolate_spheroid_resistance
 
-    axes = tuple(float(a) for a in np.ravel(head_semi_axes))
-    if len(axes) != 3:
-        raise ValueError(f"head_semi_axes must hold three semi-axes, got {head_semi_axes!r}")
+    axes = checks.semi_axes("head_semi_axes", np.ravel(head_semi_axes), prolate=True)
     for name, value in (("Sp", Sp), ("xi_perp", xi_perp)):
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} = {value!r} must be positive and finite")

@@ -46,7 +46,6 @@ import scipy.linalg
 from flowviz.runfile import checks
 from flowviz.stokes.mesh import (
     JUNCTION_VERTEX,
-    check_semi_axes,
     project_onto_spheroid,
     spheroid_mesh,
 )
@@ -106,10 +105,8 @@ class HeadModel:
     """
 
     def __init__(self, semi_axes, n_triangles: int, curved: bool = True) -> None:
-        self.semi_axes = check_semi_axes(semi_axes)
-        if not isinstance(curved, bool | np.bool_):
-            raise ValueError(f"curved must be True or False, got {curved!r}")
-        self.curved = bool(curved)
+        self.semi_axes = checks.semi_axes("semi_axes", semi_axes, prolate=True)
+        self.curved = checks.boolean("curved", curved)
         self.vertices, self.triangles = spheroid_mesh(self.semi_axes, n_triangles)
         self.layer = SingleLayer(self.vertices, self.triangles, HEAD_RULE,
                                  self.semi_axes if self.curved else None)

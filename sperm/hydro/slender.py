@@ -35,6 +35,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
+from flowviz.runfile import checks
 from flowviz.stokes.kernels import (
     EXTENT_MAX,
     PAD,
@@ -60,8 +61,7 @@ __all__ = [
 
 def _check_field(name: str, a: np.ndarray, nf: int) -> np.ndarray:
     arr = np.ascontiguousarray(a, dtype=np.float64)
-    if arr.shape != (nf, 3):
-        raise ValueError(f"{name} must have shape (Nf, 3) = ({nf}, 3), got {arr.shape}")
+    checks.shape(name, arr, (nf, 3))
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or infinite values")
     return arr
