@@ -23,6 +23,7 @@ import xarray as xr
 
 from flowviz.fields import COMPONENTS, QUANTITIES, Targets, iter_frames
 from flowviz.grids import BeatWindow, beat_window, comoving_frame, window_weights
+from flowviz.runfile.contract import quantity as quantity_attrs
 from flowviz.runfile.reader import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 
 __all__ = ["time_average"]
@@ -90,15 +91,14 @@ def time_average(
     total = np.zeros((targets.points.shape[0], 3))
     for k, (_, values) in zip(idx, frames, strict=True):
         total += weights[k] * values[quantity]
-    long_name, units = QUANTITIES[quantity]
+    long_name, scale = QUANTITIES[quantity]
     return xr.DataArray(
         total.reshape(*targets.shape, 3),
         dims=(*targets.dims, "component"),
         coords={"component": COMPONENTS, **targets.coords},
         name=quantity,
         attrs={
-            "long_name": f"beat average of the {long_name}",
-            "units": units,
+            **quantity_attrs(f"beat average of the {long_name}", scale),
             "precision": precision,
             "frames": int(idx.size),
             **asdict(window),

@@ -44,7 +44,7 @@ from flowviz.fields import velocity
 from flowviz.grids import beat_window, comoving_frame, window_weights
 from flowviz.moments import dipole_velocity, lab_moments, multipoles
 from flowviz.runfile import checks
-from flowviz.runfile.contract import rotation_z
+from flowviz.runfile.contract import quantity, rotation_z
 from flowviz.runfile.reader import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 
 __all__ = ["DIRECTIONS", "decay_fit", "decay_profile", "fit_power_law", "predicted_speed",
@@ -156,21 +156,21 @@ def decay_profile(
     else:
         u = velocity(ds, points, time=float(time)).values
     mag = np.linalg.norm(u, axis=-1).reshape(2, r.size)
-    coords = {"direction": list(DIRECTIONS), "r": ("r", r, {"units": "L"})}
+    coords = {"direction": list(DIRECTIONS),
+              "r": ("r", r, quantity("distance from the flagellum tip", "L"))}
     if "epsilon" in ds.attrs:
         when = window if time is None else k
         pred = predicted_speed(ds, points, when, frame).reshape(2, r.size)
-        coords["predicted_speed"] = (("direction", "r"), pred, {
-            "long_name": "|u| of the point force dipole of the tractions (flowviz.multipoles)",
-            "units": "L tau0-1"})
+        coords["predicted_speed"] = (("direction", "r"), pred, quantity(
+            "|u| of the point force dipole of the tractions (flowviz.multipoles)", "L tau0-1"))
     return xr.DataArray(
         mag,
         dims=("direction", "r"),
         coords=coords,
         name="speed",
         attrs={
-            "long_name": "magnitude of the fluid velocity along rays from the flagellum tip",
-            "units": "L tau0-1",
+            **quantity("magnitude of the fluid velocity along rays from the flagellum tip",
+                       "L tau0-1"),
             "origin": origin,
             "axial_direction": directions[0],
             "transverse_direction": directions[1],

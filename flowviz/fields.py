@@ -23,6 +23,8 @@ import xarray as xr
 
 from flowviz.grids import ComovingFrame, comoving_frame, grid_points
 from flowviz.runfile import checks
+from flowviz.runfile.contract import TIME_ATTRS
+from flowviz.runfile.contract import quantity as quantity_attrs
 from flowviz.runfile.reader import open_run
 from flowviz.sources import InstantFlow, instant
 
@@ -37,7 +39,7 @@ __all__ = [
     "vorticity",
 ]
 
-#: quantity -> (long_name, units)
+#: quantity -> (long_name, the scale it is measured in: flowviz.runfile.contract.quantity)
 QUANTITIES = {
     "velocity": ("fluid velocity (disturbance of the swimmer)", "L tau0-1"),
     "vorticity": ("vorticity, curl of the fluid velocity", "tau0-1"),
@@ -178,14 +180,13 @@ def _field(ds, where, time, quantity, frame, precision, progress) -> xr.DataArra
     for n, (t, values) in enumerate(frames):
         times[n] = t
         data[n] = values[quantity].reshape(*targets.shape, 3)
-    long_name, units = QUANTITIES[quantity]
     da = xr.DataArray(
         data,
         dims=("time", *targets.dims, "component"),
-        coords={"time": ("time", times, {"units": "tau0"}), "component": COMPONENTS,
+        coords={"time": ("time", times, TIME_ATTRS), "component": COMPONENTS,
                 **targets.coords},
         name=quantity,
-        attrs={"long_name": long_name, "units": units, "precision": precision,
+        attrs={**quantity_attrs(*QUANTITIES[quantity]), "precision": precision,
                **targets.attrs()},
     )
     scalar = time is not None and not isinstance(time, slice) and np.ndim(time) == 0

@@ -25,7 +25,7 @@ import numpy as np
 import xarray as xr
 
 from flowviz.runfile import checks
-from flowviz.runfile.contract import rotation_z
+from flowviz.runfile.contract import quantity, rotation_z
 from flowviz.sources import instant
 
 __all__ = [
@@ -112,9 +112,9 @@ def plane_grid(
     first = np.linspace(ext[0], ext[1], int(n[0]))
     second = np.linspace(ext[2], ext[3], int(n[1]))
     coords = {
-        _AXIS[b]: (_AXIS[b], second, {"units": "L", "long_name": f"{_AXIS[b]} ({frame} frame)"}),
-        _AXIS[a]: (_AXIS[a], first, {"units": "L", "long_name": f"{_AXIS[a]} ({frame} frame)"}),
-        _AXIS[c]: ((), float(offset), {"units": "L", "long_name": f"{_AXIS[c]} ({frame} frame)"}),
+        _AXIS[b]: (_AXIS[b], second, quantity(f"{_AXIS[b]} ({frame} frame)", "L")),
+        _AXIS[a]: (_AXIS[a], first, quantity(f"{_AXIS[a]} ({frame} frame)", "L")),
+        _AXIS[c]: ((), float(offset), quantity(f"{_AXIS[c]} ({frame} frame)", "L")),
     }
     return xr.Dataset(coords=coords, attrs={"frame": frame, "plane": plane})
 

@@ -61,7 +61,7 @@ import numpy as np
 import xarray as xr
 
 from flowviz.grids import beat_window, comoving_frame, window_weights
-from flowviz.runfile.contract import rotation_z
+from flowviz.runfile.contract import TIME_ATTRS, quantity, rotation_z
 from flowviz.runfile.reader import FLOW_ATTRS, FLOW_VARIABLES, PERIOD_VARIABLES, open_run
 from flowviz.sources import head_semi_axes
 from flowviz.stokes.quadrature import element_quadrature
@@ -353,26 +353,24 @@ def multipoles(
             "D_S": "stresslet, symmetric traceless part of D", "D_A": "antisymmetric part of D",
             "K_S": "K symmetrised in its first two indices, traceless in them",
             "K_A": "K antisymmetric in its first two indices"}
-    units = {"D": "B L-2", "K": "B L-1"}
+    # a force is measured in B L-2 (docs/dataset.md), a dipole in force x length
+    scale = {"D": "B L-1", "K": "B"}
     data = {
-        "x_c": (("time", "i"), xc, {"long_name": "centre of volume of head and flagellum, lab",
-                                   "units": "L"}),
-        "F": (("time", "i"), force, {"long_name": "net force on the fluid, lab",
-                                    "units": "B L-3"}),
-        "beat_weight": (("time",), weight, {"long_name": "weights of the beat means",
-                                            "units": "1"}),
+        "x_c": (("time", "i"), xc, quantity("centre of volume of head and flagellum, lab", "L")),
+        "F": (("time", "i"), force, quantity("net force on the fluid, lab", "B L-2")),
+        "beat_weight": (("time",), weight, quantity("weights of the beat means")),
     }
     for name, value in tensors.items():
         base = name.removesuffix("_body")
         frame_name = "body frame" if name.endswith("_body") else "lab frame"
-        attrs = {"long_name": f"{what[base]}, {frame_name}", "units": units[base[0]]}
+        attrs = quantity(f"{what[base]}, {frame_name}", scale[base[0]])
         data[name] = (dims[value.ndim], value, attrs)
         data[f"{name}_mean"] = (dims[value.ndim][1:], np.tensordot(weight, value, axes=1),
                                 {**attrs, "long_name": f"beat mean of the {attrs['long_name']}"})
     fraction = pusher_fraction(t, body["D_S_body"][:, 0, 0], window.t_start, window.t_end)
     return xr.Dataset(
         data,
-        coords={"time": t, "i": _AXES, "j": _AXES, "k": _AXES},
+        coords={"time": ("time", t, TIME_ATTRS), "i": _AXES, "j": _AXES, "k": _AXES},
         attrs={
             "t_start": window.t_start,
             "t_end": window.t_end,

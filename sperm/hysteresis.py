@@ -32,11 +32,12 @@ from typing import Any
 import numpy as np
 
 from flowviz.runfile import checks
-from flowviz.runfile.contract import CONVENTIONS
-from sperm.io import open_run, read_attrs, run_progress, state_at
+from flowviz.runfile.contract import CONVENTIONS, quantity
+from sperm.io import history_line, open_run, read_attrs, run_progress, state_at
 from sperm.params import ParameterError, Params
 from sperm.sweeps import (
     RUN_ERRORS,
+    SWEEP_ATTRS,
     _check_cluster,
     _values,
     dask_client,
@@ -48,6 +49,7 @@ from sperm.sweeps import (
 __all__ = [
     "BRANCHES",
     "DRIFT_WARN",
+    "LOOP_ATTRS",
     "LOOP_METRICS",
     "LOOP_NAME",
     "PERIOD_GUESS",
@@ -200,9 +202,26 @@ def loop_point(fields: Mapping[str, Any], path: str, after: Mapping[str, Any] | 
     return out
 
 
+#: the netCDF attributes of the loop's variables other than sperm.analyze's metrics
+#: (sperm.analysis.METRIC_ATTRS) and those of a sweep (sperm.sweeps.SWEEP_ATTRS)
+LOOP_ATTRS = {
+    "branch": {"long_name": "up: mu_a walked upwards from the first point; down: walked back "
+                            "from the top point's final state"},
+    "status": {"long_name": "ok: the beats analysed; incomplete: max_time reached with fewer; "
+                            "failed: see error"},
+    "t_start": quantity("time at which the point started", "tau0"),
+    "file": {"long_name": "the point's run file in the loop's directory"},
+    "drift": quantity("relative change of the amplitude between the two halves of the beats "
+                      "analysed (sperm.analysis.amplitude_drift); beyond "
+                      f"{DRIFT_WARN:g} the point has not settled"),
+}
+
+
 def _loop_dataset(sp: list[float], mu: list[float], results: dict, attrs: dict):
     """xarray Dataset over (Sp, branch, mu_a) of the points' results."""
     import xarray as xr
+
+    from sperm.analysis.metrics import METRIC_ATTRS
 
     shape = (len(sp), len(BRANCHES), len(mu))
     numbers = (*LOOP_METRICS, "t_start", "t_reached")
@@ -217,18 +236,8 @@ def _loop_dataset(sp: list[float], mu: list[float], results: dict, attrs: dict):
     ds = xr.Dataset({k: (dims, v.astype(str) if v.dtype == object else v)
                      for k, v in data.items()},
                     coords={"Sp": sp, "branch": list(BRANCHES), "mu_a": mu}, attrs=attrs)
-    ds.Sp.attrs.update(long_name="sperm number Sp", units="1")
-    ds.mu_a.attrs.update(long_name="activity mu_a", units="1")
-    ds.branch.attrs["long_name"] = "up: mu_a walked upwards from the first point; down: " \
-                                   "walked back from the top point's final state"
-    ds.status.attrs["long_name"] = "ok: the beats analysed; incomplete: max_time reached " \
-                                   "with fewer; failed: see error"
-    ds.t_reached.attrs.update(long_name="time of the point's last record", units="tau0")
-    ds.t_start.attrs.update(long_name="time at which the point started", units="tau0")
-    ds.file.attrs["long_name"] = "the point's run file in the loop's directory"
-    ds.drift.attrs.update(long_name="relative change of the amplitude between the two "
-                          "halves of the beats analysed (sperm.analysis.amplitude_drift); "
-                          f"beyond {DRIFT_WARN:g} the point has not settled", units="1")
+    for name, var in ds.variables.items():
+        var.attrs.update({**METRIC_ATTRS, **SWEEP_ATTRS, **LOOP_ATTRS}.get(name, {}))
     return ds.squeeze("Sp") if len(sp) == 1 else ds
 
 
@@ -317,6 +326,7 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
     attrs = {
         "title": "sperm hysteresis loop: beat metrics (sperm.analyze) walking mu_a up, then "
                  "down, each point continued from the final state of the one before",
+        "history": history_line("loop written"),
         "beats": beats, "transient": float(transient), "max_time": float(max_time),
         "start": "rest" if first is None else f"{first['path']}:{first['time']:.17g}",
         "sperm_version": __version__,

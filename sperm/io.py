@@ -62,6 +62,7 @@ from flowviz.runfile.contract import (
     RunFileError,
     check_format,
     run_attrs,
+    write_labels,
 )
 from flowviz.stokes.rules import CURVED_HEAD_RULE
 from sperm.params import Params
@@ -74,6 +75,7 @@ __all__ = [
     "check_disk_space",
     "check_output_path",
     "estimate_size",
+    "history_line",
     "open_run",
     "param_changes",
     "read_attrs",
@@ -158,7 +160,9 @@ def _output_error(path: Path, err: OSError, what: str) -> RunOutputError:
     return RunOutputError(f"cannot write the run file {path} ({what}): {err}")
 
 
-def _history_line(action: str) -> str:
+def history_line(action: str) -> str:
+    """A line of a file's CF ``history``: the time, ``action``, the package version and
+    the command line of the process."""
     from sperm import __version__
 
     command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))
@@ -366,7 +370,7 @@ class RunWriter:
             if "phi" in nc.variables:
                 self._chunk = int(nc["phi"].chunking()[0])
             history = nc.getncattr("history") if "history" in nc.ncattrs() else ""
-        self._new_attrs = {"history": f"{history}\n{_history_line('resumed')}".strip()}
+        self._new_attrs = {"history": f"{history}\n{history_line('resumed')}".strip()}
         _remove_side_files(self.path)
         try:
             shutil.copyfile(self.path, self._shadow)
@@ -386,17 +390,19 @@ class RunWriter:
             **run_attrs(
                 p.to_attrs(), head_rule=CURVED_HEAD_RULE,
                 title=f"sperm swimmer run, Sp = {p.Sp:g}, mu_a = {p.mu_a:g}, base {p.base}",
-                history=_history_line("created"),
+                history=history_line("created"),
                 source="sperm (chemomechanical sperm swimmer, Li et al.)",
                 sperm_version=__version__, git_commit=_git_commit(), date_created=_now()),
             **self._extra_attrs,
         })
-        values = {"s": self._static["s"], "xyz": np.array(AXES, dtype=object)}
         for v in COORDINATES:  # time grows with the records
-            var = nc.createVariable(v.name, str if v.dtype == "str" else v.dtype, v.dims)
+            if v.name == "xyz":
+                write_labels(nc, v.name, AXES, v.long_name)
+                continue
+            var = nc.createVariable(v.name, v.dtype, v.dims)
             var.setncatts(v.attrs)
-            if v.name in values:
-                var[:] = values[v.name]
+            if v.name == "s":
+                var[:] = self._static["s"]
         for v in STATIC:
             var = nc.createVariable(v.name, v.dtype, v.dims)
             var.setncatts(v.attrs)

@@ -23,12 +23,13 @@ from typing import Any
 import numpy as np
 
 from flowviz.runfile import checks
-from flowviz.runfile.contract import CONVENTIONS, RunFileError
-from sperm.io import open_run, param_changes, read_checkpoint, run_progress
+from flowviz.runfile.contract import CONVENTIONS, RunFileError, quantity
+from sperm.io import history_line, open_run, param_changes, read_checkpoint, run_progress
 from sperm.params import ParameterError, Params
 
 __all__ = [
     "SUMMARY_NAME",
+    "SWEEP_ATTRS",
     "dask_client",
     "is_complete",
     "resume_run",
@@ -192,10 +193,30 @@ def gather(futures: Mapping, failed, *, desc: str, unit: str, progress: bool) ->
 
 
 def write_atomic(ds, path: Path) -> None:
-    """Write the Dataset ``ds`` to ``path`` through a temporary file and os.replace."""
+    """Write the Dataset ``ds`` to ``path`` through a temporary file and os.replace.
+
+    As CF wants coordinates (CF 1.10 sections 1.3, 2.5.1): numeric ones without a fill
+    value, string labels (a coordinate of CF is numeric) as character arrays, which
+    xarray reads back as strings.
+    """
+    encoding = {name: ({"dtype": "S1", "char_dim_name": f"{name}_strlen"}
+                       if coord.dtype.kind in "OU" else {"_FillValue": None})
+                for name, coord in ds.coords.items() if coord.ndim == 1}
     tmp = path.with_name(f".{path.name}.tmp")
-    ds.to_netcdf(tmp, engine="netcdf4")
+    ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
     os.replace(tmp, path)
+
+
+#: the netCDF attributes of the summary's variables other than sperm.analyze's metrics
+#: (sperm.analysis.METRIC_ATTRS)
+SWEEP_ATTRS = {
+    "Sp": quantity("sperm number Sp"),
+    "mu_a": quantity("activity mu_a"),
+    "status": {"long_name": "ok: run to t_end and analysed; failed: see error"},
+    "error": {"long_name": "the error of a failed run"},
+    "action": {"long_name": "what the sweep did with the run file (sperm.sweeps.run_to)"},
+    "t_reached": quantity("time of the run's last record", "tau0"),
+}
 
 
 def _values(name: str, values: Iterable[float] | float) -> list[float]:
@@ -213,6 +234,8 @@ def _summary(sp: list[float], mu_a: list[float], results: dict[tuple[float, floa
              attrs: dict[str, Any]):
     """xarray Dataset over (Sp, mu_a) of the per-run results (NaN / "" where absent)."""
     import xarray as xr
+
+    from sperm.analysis.metrics import METRIC_ATTRS
 
     keys: dict[str, Any] = {}
     for res in results.values():
@@ -236,10 +259,8 @@ def _summary(sp: list[float], mu_a: list[float], results: dict[tuple[float, floa
             arr = arr.astype(str)
         data[key] = (("Sp", "mu_a"), arr)
     ds = xr.Dataset(data, coords={"Sp": ("Sp", sp), "mu_a": ("mu_a", mu_a)}, attrs=attrs)
-    ds.Sp.attrs.update(long_name="sperm number Sp", units="1")
-    ds.mu_a.attrs.update(long_name="activity mu_a", units="1")
-    if "status" in ds:
-        ds.status.attrs["long_name"] = "ok: run to t_end and analysed; failed: see error"
+    for name, var in ds.variables.items():
+        var.attrs.update({**METRIC_ATTRS, **SWEEP_ATTRS}.get(name, {}))
     return ds
 
 
@@ -309,6 +330,7 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
 
     attrs = {
         "title": "sperm (Sp, mu_a) sweep: beat metrics of each run (sperm.analyze)",
+        "history": history_line("summary written"),
         "t_end": t_end,
         "sperm_version": __version__,
         "date_created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),

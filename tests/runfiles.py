@@ -94,8 +94,7 @@ def run_dataset(
         "head_area": area,
     }
     variables = {
-        name: (VARIABLES[name].dims, value,
-               {"long_name": VARIABLES[name].long_name, "units": VARIABLES[name].units})
+        name: (VARIABLES[name].dims, value, VARIABLES[name].attrs)
         for name, value in data.items()
     }
     attrs = {

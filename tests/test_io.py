@@ -88,13 +88,13 @@ def test_round_trip_is_exact_and_follows_the_contract(tmp_path, params, rng):
     np.testing.assert_array_equal(ds.time.values, np.arange(13) * 0.01)
     for v in TIME_SERIES:
         assert ds[v.name].dims == v.dims
-        assert (ds[v.name].attrs["long_name"], ds[v.name].attrs["units"]) == (v.long_name, v.units)
+        assert ds[v.name].attrs == v.attrs  # long_name, units "1" or "rad", the scale
         stored = ds[v.name].values
         for i, rec in enumerate(records):
             np.testing.assert_array_equal(stored[i], rec[v.name])
     for v in STATIC:
         np.testing.assert_array_equal(ds[v.name].values, static[v.name])
-        assert ds[v.name].attrs["units"] == v.units
+        assert ds[v.name].attrs == v.attrs
     assert ds.head_triangles.dtype == np.int32
     np.testing.assert_array_equal(ds.s.values, static["s"])
     assert list(ds.xyz.values) == ["x", "y", "z"]

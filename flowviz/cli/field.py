@@ -16,7 +16,7 @@ import numpy as np
 
 from flowviz import __version__
 from flowviz.cli._args import add_selection_options, refuse_existing, run_command, time_window
-from flowviz.runfile.contract import CONVENTIONS
+from flowviz.runfile.contract import CONVENTIONS, TIME_ATTRS, quantity, write_labels
 
 QUANTITY_CHOICES = ("velocity", "vorticity")
 
@@ -76,22 +76,19 @@ def _create(path: str, grid, targets, quantities, precision: str, run: str):
         nc.createDimension(d, n)
     nc.createDimension("component", 3)
     tv = nc.createVariable("time", "f8", ("time",))
-    tv.setncatts({"units": "tau0", "long_name": "saved instant of the run"})
+    tv.setncatts({**TIME_ATTRS, "long_name": "saved instant of the run"})
     for name in grid.coords:
         coord = grid[name]
         var = nc.createVariable(name, "f8", coord.dims)
         var[...] = coord.values
         var.setncatts(dict(coord.attrs))
-    comp = nc.createVariable("component", str, ("component",))
-    for i, c in enumerate(COMPONENTS):
-        comp[i] = c
+    write_labels(nc, "component", COMPONENTS, "vector component")
     dtype = "f4" if precision == "single" else "f8"
     out = {}
     for q in quantities:
         var = nc.createVariable(q, dtype, ("time", *dims, "component"), zlib=True, complevel=4,
                                 shuffle=True, chunksizes=(1, *targets.shape, 3))
-        long_name, units = QUANTITIES[q]
-        var.setncatts({"long_name": long_name, "units": units, "coordinates": " ".join(
+        var.setncatts({**quantity(*QUANTITIES[q]), "coordinates": " ".join(
             c for c in grid.coords if c not in dims)})
         out[q] = var
     return nc, tv, out

@@ -5,14 +5,17 @@ The one owner of the run file's layout: the coordinates, the variables with thei
 ``sperm.io`` writes the file by it, ``sperm.simulation`` builds the in-memory
 Dataset of a run without a file by it, and ``flowviz`` checks files against it,
 so that a file written elsewhere that follows it works, and one that does not
-gives an error naming what is missing. Units are those of the paper's scaling
+gives an error naming what is missing. Quantities are those of the paper's scaling
 (docs/model.md section 1): L the flagellum length, tau0 the motor correlation
-time, B the bending rigidity.
+time, B the bending rigidity. In CF terms (CF 3.1) every scaled quantity is a pure
+number, ``units = "1"`` (an angle: "rad"), and :data:`SCALE_ATTR` states the product of
+L, tau0 and B it is measured in (docs/dataset.md, "Units").
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -28,7 +31,10 @@ __all__ = [
     "FORMAT_VERSION",
     "REQUIRED",
     "REQUIRED_ATTRS",
+    "SCALES",
+    "SCALE_ATTR",
     "STATIC",
+    "TIME_ATTRS",
     "TIME_SERIES",
     "VARIABLES",
     "RunFileError",
@@ -36,8 +42,10 @@ __all__ = [
     "check_format",
     "check_run",
     "coordinates",
+    "quantity",
     "rotation_z",
     "run_attrs",
+    "write_labels",
 ]
 
 #: the metadata conventions every file of the package follows (run files, sweep
@@ -49,6 +57,16 @@ FORMAT_VERSION = 1
 FORMAT_ATTR = "sperm_run_format"
 #: the labels of the vector components (coordinate ``xyz``)
 AXES = ("x", "y", "z")
+#: the attribute stating the scale a quantity's number is measured in: a product of the
+#: SCALES with integer exponents, "B L-2" for B / L^2 (UDUNITS syntax), its ``units``
+#: being "1" (or "rad"); docs/dataset.md "Units"
+SCALE_ATTR = "nondimensional_units"
+#: the symbols of a SCALE_ATTR value -> their meaning (docs/model.md section 1)
+SCALES = {
+    "L": "length of the flagellum",
+    "tau0": "motor correlation time 1/(eps0 + pi0)",
+    "B": "bending rigidity of the flagellum",
+}
 
 #: dimension name -> meaning
 DIMENSIONS = {
@@ -58,7 +76,56 @@ DIMENSIONS = {
     "vertex": "head mesh vertices",
     "corner": "the three vertices of a triangle",
     "xyz": "vector component",
+    "xyz_strlen": "length of a label of ``xyz`` (1: its labels are characters)",
 }
+
+
+_SCALE_FACTOR = re.compile(rf"({'|'.join(SCALES)})(\^?-?[1-9][0-9]*)?")
+
+
+def quantity(long_name: str, scale: str | None = None, units: str = "1") -> dict[str, str]:
+    """CF attributes of a quantity: ``long_name``, ``units`` and, for a scaled one, the
+    scale it is measured in (:data:`SCALE_ATTR`).
+
+    Parameters
+    ----------
+    long_name : str
+        What it is.
+    scale : str or None
+        The product of :data:`SCALES` it is measured in, e.g. ``"B L-2"``; None for a
+        pure number (a fraction, a count, one of the paper's dimensionless groups).
+    units : str
+        The CF units of the number: "1", or "rad" for an angle (then ``scale`` holds
+        the rest, e.g. "tau0-1" for an angular velocity), or a physical unit ("Hz",
+        "s") for a quantity that is not scaled.
+
+    Returns
+    -------
+    dict
+    """
+    if scale is not None:
+        unknown = [f for f in scale.split() if not _SCALE_FACTOR.fullmatch(f)]
+        if unknown:
+            raise ValueError(f"scale = {scale!r}: {unknown} not among the scales "
+                             f"{tuple(SCALES)} (with an integer exponent)")
+        return {"long_name": long_name, "units": units, SCALE_ATTR: scale}
+    return {"long_name": long_name, "units": units}
+
+
+def write_labels(nc, name: str, labels, long_name: str) -> None:
+    """Write the string labels ``labels`` of the dimension ``name`` to the netCDF4 Dataset
+    ``nc`` as the CF character array ``name(name, name_strlen)``.
+
+    A coordinate variable of CF is numeric (CF 1.10 section 1.3); labels are a character
+    array whose last dimension is their length (CF section 6.1), which xarray and
+    netCDF4 read back as strings (``_Encoding``).
+    """
+    labels = [str(a) for a in labels]
+    strlen = f"{name}_strlen"
+    nc.createDimension(strlen, max(len(a) for a in labels))
+    var = nc.createVariable(name, "S1", (name, strlen))
+    var.setncatts({"long_name": long_name, "_Encoding": "utf-8"})
+    var[:] = np.array(labels)
 
 
 @dataclass(frozen=True)
@@ -68,37 +135,38 @@ class Variable:
     name: str
     dims: tuple[str, ...]
     long_name: str
-    #: None for the component labels ``xyz``, which are strings
-    units: str | None
+    #: the product of SCALES the number is measured in (SCALE_ATTR); None: a pure number
+    scale: str | None = None
+    #: CF units of the number: "1", "rad" for an angle; None for the labels ``xyz``
+    units: str | None = "1"
     dtype: str = "f8"
     #: False for the extras a run file may hold (docs/dataset.md "add more if useful")
     required: bool = True
-    #: the CF ``axis`` attribute (``T`` for time), if any
-    axis: str | None = None
 
     @property
     def attrs(self) -> dict[str, str]:
-        """The variable's netCDF attributes: long_name, units and axis where given."""
-        out = {"long_name": self.long_name}
-        if self.units is not None:
-            out["units"] = self.units
-        if self.axis is not None:
-            out["axis"] = self.axis
-        return out
+        """The variable's netCDF attributes: long_name, units and the scale
+        (:func:`quantity`); long_name only for labels."""
+        if self.units is None:
+            return {"long_name": self.long_name}
+        return quantity(self.long_name, self.scale, self.units)
 
 
 _V = Variable
-#: the coordinate variables, written once when the file is created (``time`` grows)
+#: the coordinate variables, written once when the file is created (``time`` grows).
+#: ``time`` is a dimensionless coordinate, not a CF time coordinate (docs/dataset.md "Units")
 COORDINATES = (
-    _V("time", ("time",), "time", "tau0", axis="T"),
+    _V("time", ("time",), "time", "tau0"),
     _V("s", ("s",), "arc length along the flagellum", "L"),
-    _V("xyz", ("xyz",), "vector component", None, dtype="str"),
+    _V("xyz", ("xyz",), "vector component", units=None, dtype="S1"),
 )
+#: the attributes of ``time`` in every file of the package (run, flow field, multipoles)
+TIME_ATTRS = COORDINATES[0].attrs
 #: variables with a time dimension, written once per saved step
 TIME_SERIES = (
-    _V("phi", ("time", "s"), "tangent angle of the centreline", "rad"),
-    _V("n_plus", ("time", "s"), "bound motor fraction on filament +", "1"),
-    _V("n_minus", ("time", "s"), "bound motor fraction on filament -", "1"),
+    _V("phi", ("time", "s"), "tangent angle of the centreline", units="rad"),
+    _V("n_plus", ("time", "s"), "bound motor fraction on filament +"),
+    _V("n_minus", ("time", "s"), "bound motor fraction on filament -"),
     _V("tension", ("time", "s"), "tangential contact force T", "B L-2"),
     _V("normal_force", ("time", "s"), "normal contact force N", "B L-2"),
     _V("x", ("time", "s", "xyz"), "centreline position, lab frame", "L"),
@@ -107,18 +175,20 @@ TIME_SERIES = (
     _V("f_head", ("time", "element", "xyz"),
        "traction exerted by the head on the fluid, lab frame", "B L-4"),
     _V("head_center", ("time", "xyz"), "centre of the head spheroid, lab frame", "L"),
-    _V("head_angle", ("time",), "angle of the head major axis with e_x", "rad"),
+    _V("head_angle", ("time",), "angle of the head major axis with e_x", units="rad"),
     _V("base_velocity", ("time", "xyz"), "velocity of the junction x(s=0)", "L tau0-1"),
-    _V("base_angular_velocity", ("time",), "angular velocity dphi/dt at s = 0", "rad tau0-1"),
+    _V("base_angular_velocity", ("time",), "angular velocity dphi/dt at s = 0", "tau0-1",
+       units="rad"),
     _V("bending_energy", ("time",), "bending energy E = 1/2 int phi_s^2 ds", "B L-1"),
-    _V("active_power", ("time",), "active power P_a = mu_a int f_m dDelta/dt ds", "B L-1 tau0-1"),
+    _V("active_power", ("time",), "active power P_a = mu_a int f_m dDelta/dt ds",
+       "B L-1 tau0-1"),
     _V("dissipation", ("time",), "viscous dissipation P_d (power exerted on the fluid)",
        "B L-1 tau0-1"),
     _V("active_work", ("time",), "active work int_0^t P_a dt, accumulated step by step",
        "B L-1", required=False),
     _V("dissipated_work", ("time",), "dissipated work int_0^t P_d dt, accumulated step by step",
        "B L-1", required=False),
-    _V("mu_a", ("time",), "activity mu_a in force (Params.mu_a_at: a ramp of mu_a in time)", "1",
+    _V("mu_a", ("time",), "activity mu_a in force (Params.mu_a_at: a ramp of mu_a in time)",
        required=False),
 )
 
@@ -128,7 +198,7 @@ STATIC = (
     _V("head_vertices", ("vertex", "xyz"),
        "head mesh vertices, body frame (centre at origin, major axis e_x, junction at +x pole)",
        "L"),
-    _V("head_triangles", ("element", "corner"), "vertex indices of the head triangles", "1",
+    _V("head_triangles", ("element", "corner"), "vertex indices of the head triangles",
        dtype="i4"),
     _V("head_area", ("element",), "areas of the head triangles", "L2"),
 )

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowviz.runfile import checks
-from flowviz.runfile.contract import RunFileError, check_run
+from flowviz.runfile.contract import RunFileError, check_run, quantity
 from flowviz.runfile.periodic import Periodicity, periodicity
 from sperm.analysis.beat import (
     TRACKED_POINTS,
@@ -35,8 +35,8 @@ from sperm.analysis.energy import (
 )
 from sperm.analysis.pca import CurvaturePCA, curvature_pca
 
-__all__ = ["ANALYSIS_VARIABLES", "DEFAULT_TAU0", "RunAnalysis", "analyze", "analyze_run",
-           "tracked_path"]
+__all__ = ["ANALYSIS_VARIABLES", "DEFAULT_TAU0", "METRIC_ATTRS", "RunAnalysis", "analyze",
+           "analyze_run", "tracked_path"]
 
 #: contract variables the analyses read
 ANALYSIS_VARIABLES = (
@@ -51,6 +51,43 @@ ANALYSIS_VARIABLES = (
 )
 #: motor correlation time for frequencies in Hz (paper, frequency figure), seconds
 DEFAULT_TAU0 = 0.04
+#: the netCDF attributes (flowviz.runfile.contract.quantity) of each metric of
+#: :func:`analyze`, for the files that store them (sperm.sweep's summary, the hysteresis
+#: loop); the strings have a long_name only
+METRIC_ATTRS = {
+    "oscillating": quantity("1 if the run oscillates (flowviz.runfile.periodic)"),
+    "reason": {"long_name": "why the run oscillates or not (the period detection's verdict)"},
+    "period": quantity("beat period T", "tau0"),
+    "frequency": quantity("beat frequency 1/T", "tau0-1"),
+    "frequency_hz": quantity("beat frequency 1/(T tau0) at the motor time tau0", units="Hz"),
+    "tau0": quantity("motor correlation time tau0 of frequency_hz", units="s"),
+    "n_beats": quantity("whole beats analysed"),
+    "t_start": quantity("start of the whole beats analysed", "tau0"),
+    "t_end": quantity("end of the whole beats analysed", "tau0"),
+    "amplitude": quantity("amplitude A of the tracked point's path across its chord", "L"),
+    "amplitude_max": quantity("largest amplitude of one beat of the tracked point", "L"),
+    "wave_amplitude": quantity("half the widest transverse range along the flagellum", "L"),
+    "speed": quantity("swimming speed v_h of the tracked point", "L tau0-1"),
+    "wave_direction": {"long_name": "direction of the bending wave: base-to-tip, tip-to-base, "
+                                    "standing or none"},
+    "wave_number": quantity("wave number k = -d arg(kappa_hat)/ds of the bending wave", "L-1",
+                            units="rad"),
+    "mode": quantity("swimming mode, 1 or 2, from the concavity of the junction's path"),
+    "concavity": quantity("mean bulge of the half-beat arcs of the tracked point's path over "
+                          "the chord squared"),
+    "concavity_stderr": quantity("standard error of the concavity"),
+    "head_rotation": quantity("range of the head angle over a beat", units="rad"),
+    "track": {"long_name": "the point whose path gives amplitude, speed and concavity"},
+    "pca_variance": quantity("fraction of the curvature's variance in the first two PCA modes"),
+    "pca_variance_1": quantity("fraction of the curvature's variance in the first PCA mode"),
+    "pca_variance_2": quantity("fraction of the curvature's variance in the second PCA mode"),
+    "efficiency": quantity("swimming efficiency C_f v_h^2 T / W_d, paper Eq. (38)"),
+    "energy_residual": quantity("(W_a - W_d) / W_a over the whole beats"),
+    "energy_closure": quantity("(W_a - W_d - Delta E) / W_a over the whole beats"),
+    "active_work": quantity("active work W_a per beat", "B L-1"),
+    "dissipated_work": quantity("dissipated work W_d per beat", "B L-1"),
+    "head_drag": quantity("axial drag coefficient C_f of the head", "B L-3 tau0"),
+}
 
 
 @dataclass(frozen=True)
