@@ -25,7 +25,9 @@ import numpy as np
 
 from flowviz.runfile.contract import TIME_SERIES
 from sperm import Params
-from sperm.io import COMPLEVEL, RunWriter, _check_checkpoint, _checkpoint_layout, _write_checkpoint
+from sperm.io.checkpoint import check_checkpoint, checkpoint_layout, write_checkpoint
+from sperm.io.hdf5 import COMPLEVEL
+from sperm.io.writer import RunWriter
 from sperm.simulation import Simulation
 
 
@@ -71,8 +73,8 @@ def with_netcdf(path, params, static, records, dt, flush_every) -> list[float]:
             for v in TIME_SERIES:
                 data = np.stack([records[i][0][v.name] for i in range(lo, hi)])
                 nc[v.name][lo:hi] = data
-            ck = _check_checkpoint(records[hi - 1][1])
-            _write_checkpoint(nc, ck, _checkpoint_layout(ck, hi - 1, (hi - 1) * dt))
+            ck = check_checkpoint(records[hi - 1][1])
+            write_checkpoint(nc, ck, checkpoint_layout(ck, hi - 1, (hi - 1) * dt))
         fd = os.open(path, os.O_RDONLY)
         os.fsync(fd)
         os.close(fd)

@@ -22,19 +22,17 @@ import numpy as np
 from numba import njit
 
 from flowviz.runfile import checks
-from flowviz.runfile.contract import STATIC, TIME_SERIES, coordinates, run_attrs
-from flowviz.stokes.rules import CURVED_HEAD_RULE
-from sperm.io import RunState
+from sperm.initial import initial_state, project_tip
+from sperm.io.continuation import RunState
+from sperm.io.memory import records_dataset
 from sperm.params import Params
 from sperm.steppers import Stepper, StepSizeError, get_scheme
 from sperm.swimmer import Swimmer
 
-__all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "initial_state", "simulate"]
+__all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "simulate"]
 
 #: records between flushes of the run file by default
 FLUSH_EVERY = 50
-#: initial-perturbation modes cos(k pi s), k = 1..N_MODES
-N_MODES = 4
 #: whether the multirate lag (lag_interval > 0) carries the border rows' sums P_k with
 #: u^d (docs/model.md §8.7); False evaluates them at every step, as lag_interval = 0 does
 BORDER_LAG = True
@@ -64,39 +62,6 @@ def _state_summary(y, lag, lo, hi):
 
 class SimulationError(RuntimeError):
     """The run stopped: non-finite or unphysical state (blow-up)."""
-
-
-def initial_state(params: Params, swimmer: Swimmer) -> np.ndarray:
-    """The seeded initial state y(0) (docs/model.md section 8.4).
-
-    Straight along +e_x with x(0) at the origin, slightly bent and with slightly
-    perturbed motors: with a_k, b_k, c_k standard normal from
-    numpy.random.default_rng(params.seed) and eps = params.perturbation,
-
-        phi = eps sum_k a_k (1 - cos(k pi s)) / k,
-        n_pm = n0 (1 + eps sum_k {b_k, c_k} cos(k pi s) / k),   k = 1..N_MODES,
-
-    smooth, with phi(0) = 0, phi_s(1) = 0 and no-flux motors; phi at the tip
-    is then set so that the discrete phi_s(1) (one-sided D1) is exactly zero.
-    """
-    rng = np.random.default_rng(params.seed)
-    a, b, c = rng.standard_normal((3, N_MODES))
-    s = swimmer.s
-    k = np.arange(1, N_MODES + 1)
-    modes = np.cos(np.pi * k[:, None] * s[None, :]) / k[:, None]
-    eps = params.perturbation
-    phi = eps * (a @ (1.0 / k[:, None] - modes))
-    n0 = params.n0
-    return swimmer.pack(
-        project_tip(phi), n0 * (1.0 + eps * b @ modes), n0 * (1.0 + eps * c @ modes), np.zeros(3)
-    )
-
-
-def project_tip(phi: np.ndarray) -> np.ndarray:
-    """phi with its tip value set so that D1 phi = 0 at s = 1 (M(1) = 0, docs §7.1)."""
-    phi = np.array(phi, dtype=np.float64)
-    phi[-1] = (4.0 * phi[-2] - phi[-3]) / 3.0
-    return phi
 
 
 class Simulation:
@@ -169,8 +134,8 @@ class Simulation:
             checkpoint, works = self._continuation(initial)
         sw = self.swimmer
         # the multirate lag carries the border sums too (§8.7), but not where a
-        # checkpoint holds u^d alone (written before, or with lag_interval = 0): such a
-        # run continues with its border rows evaluated every step, as it was computed
+        # checkpoint holds u^d alone (one without the border sums, e.g. of lag_interval = 0):
+        # such a run continues with its border rows evaluated every step, as it was computed
         old_lag = checkpoint is not None and np.shape(checkpoint.get("disturbance", ()))[1:2] \
             == (params.Nf,)
         sw.border_lag = (BORDER_LAG and params.lag_interval > 0.0 and sw.free and sw.nonlocal_
@@ -290,8 +255,8 @@ class Simulation:
 
     def _restore_lag_points(self, checkpoint: dict[str, Any]):
         """The multirate lag's evaluations of a checkpoint (§8.7), or None if it has none
-        (written before lag_interval existed: the newest level's u^d then counts as
-        an evaluation of age 0)."""
+        (a checkpoint without them: the newest level's u^d then counts as an evaluation
+        of age 0)."""
         if "lag_ages" not in checkpoint or "lag_values" not in checkpoint:
             return None
         ages = np.asarray(checkpoint["lag_ages"], dtype=np.float64)
@@ -304,7 +269,7 @@ class Simulation:
 
     def _restore_lag_next(self, checkpoint: dict[str, Any]) -> float | None:
         """The adaptive lag's next interval of a checkpoint (Eq. (8.5)), or None if it has
-        none (written before the adaptive intervals: the stepper's first interval)."""
+        none (a checkpoint without it: the stepper's first interval)."""
         if "lag_next" not in checkpoint:
             return None
         lag_next = np.asarray(checkpoint["lag_next"], dtype=np.float64)
@@ -350,7 +315,7 @@ class Simulation:
         return cls(params, _checkpoint=checkpoint, **kw)
 
     def _open_writer(self, overwrite: bool = False, resume: bool = False) -> None:
-        from sperm.io import RunWriter
+        from sperm.io.writer import RunWriter
 
         self._writer = RunWriter(self.output, self.params, self.static(), overwrite, resume=resume,
                                  chunk_records=self.flush_every, attrs=self.start_attrs)
@@ -368,7 +333,8 @@ class Simulation:
         return self.params.save_every * self.params.dt
 
     def static(self) -> dict[str, np.ndarray]:
-        """The static contract variables: s, s_weight, head_vertices, head_triangles, head_area."""
+        """The static contract variables: s, s_weight, head_vertices, head_triangles, head_area
+        and head_centroids (the curved elements' centroids, the head's torque arms)."""
         sw = self.swimmer
         return {
             "s": np.array(sw.s),
@@ -376,6 +342,7 @@ class Simulation:
             "head_vertices": np.array(sw.head_vertices, dtype=np.float64),
             "head_triangles": np.array(sw.head_triangles, dtype=np.int32),
             "head_area": np.array(sw.head_area, dtype=np.float64),
+            "head_centroids": np.array(sw.head_centroids, dtype=np.float64),
         }
 
     def record(self) -> dict[str, np.ndarray]:
@@ -555,28 +522,10 @@ class Simulation:
     def dataset(self):
         """The saved records as an xarray Dataset (from the run file if there is one)."""
         if self.output is not None:
-            from sperm.io import open_run
+            from sperm.io.reader import open_run
 
             return open_run(self.output)
-        return _records_dataset(self.params, self.static(), self._records, self.start_attrs)
-
-
-def _records_dataset(params: Params, static: dict[str, np.ndarray], records, extra_attrs):
-    """In-memory Dataset with the contract's coordinates, variables and attributes."""
-    import xarray as xr
-
-    times = np.array([t for t, _ in records], dtype=np.float64)
-    data = {}
-    for var in TIME_SERIES:
-        values = np.array([rec[var.name] for _, rec in records], dtype=np.float64)
-        values = values.reshape((len(records), *values.shape[1:]))
-        data[var.name] = (var.dims, values, var.attrs)
-    for var in STATIC:
-        data[var.name] = (var.dims, static[var.name], var.attrs)
-    attrs = dict(run_attrs(params.to_attrs(), head_rule=CURVED_HEAD_RULE,
-                           title="sperm swimmer run (in memory)"), **extra_attrs)
-    attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in attrs.items()}
-    return xr.Dataset(data, coords=coordinates(times, static["s"]), attrs=attrs)
+        return records_dataset(self.params, self.static(), self._records, self.start_attrs)
 
 
 def simulate(params: Params, t_end: float, output: str | Path | None = None, **kw):

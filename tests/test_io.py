@@ -42,6 +42,7 @@ def make_static(rng, ne=NE, nv=NV):
         "head_vertices": rng.standard_normal((nv, 3)),
         "head_triangles": rng.integers(0, max(nv, 1), (ne, 3)).astype(np.int32),
         "head_area": rng.random(ne),
+        "head_centroids": rng.standard_normal((ne, 3)),
     }
 
 
@@ -218,10 +219,10 @@ def test_unwritable_paths_and_full_disk_fail_early(tmp_path, params, rng, monkey
     size = io.estimate_size(params, t_end=10.0)
     records = 10.0 / (params.dt * params.save_every) + 1
     assert records * per_record < size < records * per_record + 200_000
-    monkeypatch.setattr(io.shutil, "disk_usage", lambda p: Usage(0, 0, size))
+    monkeypatch.setattr("sperm.io.preflight.shutil.disk_usage", lambda p: Usage(0, 0, size))
     with pytest.raises(io.RunOutputError, match="not enough disk space"):
         io.check_disk_space(tmp_path / "run.nc", params, t_end=10.0)
-    monkeypatch.setattr(io.shutil, "disk_usage", lambda p: Usage(0, 0, 3 * size))
+    monkeypatch.setattr("sperm.io.preflight.shutil.disk_usage", lambda p: Usage(0, 0, 3 * size))
     assert io.check_disk_space(tmp_path / "run.nc", params, t_end=10.0) == 3 * size
 
 
@@ -239,9 +240,9 @@ def test_failed_flush_keeps_the_published_file_and_recovers(tmp_path, params, rn
         raise OSError(errno.ENOSPC, "No space left on device")
 
     # the checkpoint is written by netCDF4 on the first flushes, by h5py after
-    real = io._write_checkpoint, io._write_checkpoint_h5
-    monkeypatch.setattr(io, "_write_checkpoint", disk_full)
-    monkeypatch.setattr(io, "_write_checkpoint_h5", disk_full)
+    real = sperm.io.checkpoint.write_checkpoint, sperm.io.checkpoint.write_checkpoint_h5
+    monkeypatch.setattr("sperm.io.checkpoint.write_checkpoint", disk_full)
+    monkeypatch.setattr("sperm.io.checkpoint.write_checkpoint_h5", disk_full)
     w.append(0.4, records[4], {"i": 4})
     with pytest.raises(io.RunOutputError, match=r"disk full.*holds 4 records"):
         w.flush()
@@ -249,8 +250,8 @@ def test_failed_flush_keeps_the_published_file_and_recovers(tmp_path, params, rn
         assert ds.sizes["time"] == 4
         np.testing.assert_array_equal(ds.phi.values[3], records[3]["phi"])
     assert io.read_checkpoint(path)[1]["i"] == 3
-    monkeypatch.setattr(io, "_write_checkpoint", real[0])
-    monkeypatch.setattr(io, "_write_checkpoint_h5", real[1])
+    monkeypatch.setattr("sperm.io.checkpoint.write_checkpoint", real[0])
+    monkeypatch.setattr("sperm.io.checkpoint.write_checkpoint_h5", real[1])
     w.append(0.5, records[5], {"i": 5})
     w.close()
     with io.open_run(path) as ds:
@@ -305,13 +306,13 @@ def test_whole_chunks_are_compressed_once_and_read_back_exactly(tmp_path, params
     (not the h5py that wrote) and xarray read every record and the checkpoint back
     bit for bit, with the filters the contract names."""
     calls = collections.Counter()
-    deflate = io._deflate_chunk
+    deflate = sperm.io.hdf5.deflate_chunk
 
     def counted(data):
         calls[data.tobytes()] += 1
         return deflate(data)
 
-    monkeypatch.setattr(io, "_deflate_chunk", counted)
+    monkeypatch.setattr("sperm.io.hdf5.deflate_chunk", counted)
     through_netcdf = []
     write_nc = io.RunWriter._write_nc
     monkeypatch.setattr(io.RunWriter, "_write_nc",
@@ -452,7 +453,8 @@ CHILD = textwrap.dedent("""
     rng = np.random.default_rng(1)
     static = {"s": np.linspace(0, 1, %(nf)d), "s_weight": np.ones(%(nf)d),
               "head_vertices": np.zeros((%(nv)d, 3)),
-              "head_triangles": np.zeros((%(ne)d, 3), np.int32), "head_area": np.ones(%(ne)d)}
+              "head_triangles": np.zeros((%(ne)d, 3), np.int32), "head_area": np.ones(%(ne)d),
+              "head_centroids": np.zeros((%(ne)d, 3))}
     w = io.RunWriter(sys.argv[1], params, static, overwrite=True)
     for i in range(100000):
         w.append(0.5 * i, record(i), {"i": np.int64(i), "state": np.full(%(nf)d, float(i))})
@@ -490,7 +492,7 @@ def test_kill_9_at_any_moment_leaves_every_flushed_record(tmp_path):
         np.testing.assert_array_equal(ck["state"], np.full(NF, float(n - 1)))
         static = {"s": np.linspace(0, 1, NF), "s_weight": np.ones(NF),
                   "head_vertices": np.zeros((NV, 3)), "head_triangles": np.zeros((NE, 3), np.int32),
-                  "head_area": np.ones(NE)}
+                  "head_area": np.ones(NE), "head_centroids": np.zeros((NE, 3))}
         with io.RunWriter(path, params, static, resume=True) as w:
             rec = {name: np.asarray(value) * 0 + n for name, value in
                    make_record(np.random.default_rng(0)).items()}

@@ -13,7 +13,8 @@ import pytest
 
 from sperm import Params
 from sperm.hydro import slender
-from sperm.simulation import Simulation, project_tip
+from sperm.initial import project_tip
+from sperm.simulation import Simulation
 from sperm.steppers import SCHEMES, Stepper, get_scheme
 from sperm.swimmer import Swimmer, bending_energy, energy_weight, rotation
 

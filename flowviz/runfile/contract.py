@@ -2,7 +2,7 @@
 
 The one owner of the run file's layout: the coordinates, the variables with their
 ``long_name`` and ``units``, the global attributes and the format version.
-``sperm.io`` writes the file by it, ``sperm.simulation`` builds the in-memory
+``sperm.io`` writes the file by it and builds the in-memory
 Dataset of a run without a file by it, and ``flowviz`` checks files against it,
 so that a file written elsewhere that follows it works, and one that does not
 gives an error naming what is missing. Units are those of the paper's scaling
@@ -25,6 +25,7 @@ __all__ = [
     "COORDINATES",
     "DIMENSIONS",
     "FORMAT_ATTR",
+    "FORMAT_READ",
     "FORMAT_VERSION",
     "REQUIRED",
     "REQUIRED_ATTRS",
@@ -43,8 +44,10 @@ __all__ = [
 #: the metadata conventions every file of the package follows (run files, sweep
 #: summaries, hysteresis loops, flow fields)
 CONVENTIONS = "CF-1.10"
-#: version of the run file layout; files of another version are refused (check_format)
-FORMAT_VERSION = 1
+#: version of the run file layout, written into every new file
+FORMAT_VERSION = 2
+#: the versions read (check_format): version 1 is version 2 without ``head_centroids``
+FORMAT_READ = (1, 2)
 #: global attribute holding FORMAT_VERSION
 FORMAT_ATTR = "sperm_run_format"
 #: the labels of the vector components (coordinate ``xyz``)
@@ -131,6 +134,9 @@ STATIC = (
     _V("head_triangles", ("element", "corner"), "vertex indices of the head triangles", "1",
        dtype="i4"),
     _V("head_area", ("element",), "areas of the head triangles", "L2"),
+    _V("head_centroids", ("element", "xyz"),
+       "centroids int_e y dS / a_e of the curved head elements, body frame (the torque arms)",
+       "L", required=False),
 )
 
 VARIABLES = {v.name: v for v in (*TIME_SERIES, *STATIC)}
@@ -211,17 +217,17 @@ def run_attrs(params: Mapping[str, Any], *, title: str, head_rule: str,
 def check_format(attrs: Mapping[str, Any], source: str = "dataset") -> None:
     """Raise RunFileError unless the global attributes ``attrs`` name this layout's version.
 
-    The one check of :data:`FORMAT_VERSION`: a file without :data:`FORMAT_ATTR` is not a
-    run file of ``sperm``, one of another version is refused (the simulator reads its
-    own layout only; flowviz checks variables instead, see :func:`check_run`).
+    The one check of the version: a file without :data:`FORMAT_ATTR` is not a run file of
+    ``sperm``, one of a version not in :data:`FORMAT_READ` is refused (the simulator reads
+    its own layouts only; flowviz checks variables instead, see :func:`check_run`).
     """
     if FORMAT_ATTR not in attrs:
         raise RunFileError(f"{source} is not a sperm run file: "
                            f"global attribute {FORMAT_ATTR} missing")
     version = int(attrs[FORMAT_ATTR])
-    if version != FORMAT_VERSION:
+    if version not in FORMAT_READ:
         raise RunFileError(f"{source} has run file format {FORMAT_ATTR} = {version}; this sperm "
-                           f"reads format {FORMAT_VERSION}")
+                           f"reads formats {', '.join(map(str, FORMAT_READ))}")
 
 
 def check_run(ds, *, need=None, source: str = "dataset") -> None:
