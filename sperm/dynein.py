@@ -19,19 +19,24 @@ points, sperm.flagellum); leading axes broadcast.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from sperm import flagellum
 from sperm.params import ParameterError, Params
 
 __all__ = [
+    "Kinetics",
     "active_force",
     "active_moment",
     "active_power",
     "bending_moment",
     "diffusion",
     "diffusion_operator",
+    "implicit_rates",
+    "kinetics",
     "motor_kinetics",
     "reaction",
     "reaction_and_slope",
@@ -207,3 +212,76 @@ def active_power(
     """P_a = mu_a int_0^1 f_m dDelta/dt ds with the weights s_weight (paper, Eq. (35))."""
     power = active_force(n_plus, n_minus, delta, delta_dot, params) * delta_dot
     return flagellum.integrate(power)
+
+
+class Kinetics(NamedTuple):
+    """The constants of the compiled motors (:func:`implicit_rates`): eta, fbar, zeta and
+    D of paper Eq. (16), and the no-flux Laplacian's three bands (:func:`diffusion_operator`):
+    row i of L n is sub[i-1] n_{i-1} + diag[i] n_i + sup[i] n_{i+1}."""
+
+    eta: float
+    fbar: float
+    zeta: float
+    D: float
+    sub: np.ndarray
+    diag: np.ndarray
+    sup: np.ndarray
+
+
+def kinetics(params: Params) -> Kinetics:
+    """The :class:`Kinetics` of Params on its grid of Params.Nf points."""
+    lap = diffusion_operator(params.Nf).weights
+    hw = flagellum.HALF_WIDTH
+    return Kinetics(float(params.eta), float(params.fbar), float(params.zeta), float(params.D),
+                    lap[1:, hw - 1].copy(), lap[:, hw].copy(), lap[:-1, hw + 1].copy())
+
+
+@njit(cache=True)
+def implicit_rates(np_expl, nm_expl, delta_dot, h, kin):
+    """dn_pm/dt (2, Nf) of the linearly implicit motors (docs/model.md section 5.2):
+
+    (1 - h dR/dn - h D L) dn/dt = R(n_expl) + D L n_expl for n_plus (np_expl, row 0,
+    upper signs) and n_minus (nm_expl, row 1),
+    R = eta (1 - n) - (1 - eta) n e^{fbar (1 -/+ zeta Ddot)} and
+    dR/dn = -eta - (1 - eta) e^{...} (:func:`reaction_and_slope`), L the no-flux
+    Laplacian by its bands; ``kin`` the :class:`Kinetics`. The tridiagonal system is
+    strictly diagonally dominant, so it is solved without pivoting (Thomas).
+    """
+    eta, fbar, zeta, D, sub, diag, sup = kin
+    nf = delta_dot.shape[0]
+    out = np.empty((2, nf))
+    b = np.empty(nf)
+    c = np.empty(nf)
+    for row in range(2):
+        sign = 1.0 - 2.0 * row
+        n = np_expl if row == 0 else nm_expl
+        for i in range(nf):
+            detach = (1.0 - eta) * np.exp(fbar * (1.0 - sign * zeta * delta_dot[i]))
+            react = eta * (1.0 - n[i]) - detach * n[i]
+            b[i] = 1.0 + h * (eta + detach)
+            out[row, i] = react
+        if D == 0.0:
+            for i in range(nf):
+                out[row, i] /= b[i]
+            continue
+        hd = h * D
+        for i in range(nf):
+            lap = diag[i] * n[i]
+            if i > 0:
+                lap += sub[i - 1] * n[i - 1]
+            if i < nf - 1:
+                lap += sup[i] * n[i + 1]
+            out[row, i] += D * lap
+            b[i] -= hd * diag[i]
+        # forward sweep on the bands (-hd sub, b, -hd sup), then back substitution
+        c[0] = -hd * sup[0] / b[0]
+        out[row, 0] /= b[0]
+        for i in range(1, nf):
+            a = -hd * sub[i - 1]
+            denom = b[i] - a * c[i - 1]
+            if i < nf - 1:
+                c[i] = -hd * sup[i] / denom
+            out[row, i] = (out[row, i] - a * out[row, i - 1]) / denom
+        for i in range(nf - 2, -1, -1):
+            out[row, i] -= c[i] * out[row, i + 1]
+    return out

@@ -26,6 +26,7 @@ from flowviz.runfile.contract import STATIC, TIME_SERIES, coordinates, run_attrs
 from flowviz.stokes.rules import CURVED_HEAD_RULE
 from sperm.io import RunState
 from sperm.params import Params
+from sperm.record import record_state
 from sperm.steppers import Stepper, StepSizeError, get_scheme
 from sperm.swimmer import Swimmer
 
@@ -204,7 +205,7 @@ class Simulation:
                                lag_tol=params.lag_tol, lag_next=lag_next)
         self.swimmer.set_time(self._time)
         if self._work is None:
-            first = self.swimmer.record(*history[0])
+            first = record_state(self.swimmer, *history[0])
             self._work = np.array([*works, first["active_power"], first["dissipation"]])
         self.output = None if output is None else Path(output)
         self._records: list[tuple[float, dict[str, np.ndarray]]] = []
@@ -381,12 +382,12 @@ class Simulation:
     def record(self) -> dict[str, np.ndarray]:
         """Every TIME_SERIES variable of flowviz.runfile.contract at the current state.
 
-        Swimmer.record's instantaneous variables (with the activity mu_a of the
+        sperm.record.record_state's instantaneous variables (with the activity mu_a of the
         current time), and the active and dissipated work accumulated step by step
         since t = 0 (docs/model.md §8b).
         """
         self.swimmer.set_time(self.time)
-        out = self.swimmer.record(self.stepper.y, self.stepper.lag)
+        out = record_state(self.swimmer, self.stepper.y, self.stepper.lag)
         out["active_work"] = np.float64(self._work[0])
         out["dissipated_work"] = np.float64(self._work[1])
         return out

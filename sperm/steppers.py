@@ -94,7 +94,7 @@ class StepSizeError(RuntimeError):
 
 
 class Problem(Protocol):
-    """What a scheme needs from a problem (sperm.swimmer.Swimmer implements it)."""
+    """What a scheme needs from a problem (sperm.swimmer.Swimmer implements it for one body)."""
 
     def rate(self, y_star: np.ndarray, y_expl: np.ndarray, h: float, lag):
         """Return (ydot, lag_new): ydot with the implicit part on y_expl + h ydot.

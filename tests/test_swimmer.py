@@ -1,4 +1,4 @@
-"""The coupled system (sperm.swimmer) and the time steppers (sperm.steppers).
+"""The coupled system of one body (sperm.swimmer, sperm.system) and the time steppers.
 
 docs/model.md sections 7 and 8: exact solutions (the clamped-free beam's decay
 rates, an ODE with a known solution for every registered scheme), discrete
@@ -12,10 +12,13 @@ import numpy as np
 import pytest
 
 from sperm import Params
+from sperm.energy import bending_energy, energy_weight
 from sperm.hydro import slender
+from sperm.record import record_state
 from sperm.simulation import Simulation, project_tip
 from sperm.steppers import SCHEMES, Stepper, get_scheme
-from sperm.swimmer import Swimmer, bending_energy, energy_weight, rotation
+from sperm.swimmer import Swimmer
+from sperm.system import rotation
 
 FREE = Params(Sp=4, mu_a=5820, Nf=31, Nh=80, dt=1e-3, save_every=25, perturbation=0.05)
 
@@ -383,7 +386,7 @@ def test_no_slip_on_the_head(free_run):
     xb = (sol.x - x0) @ sol.rotation + sw.junction
     from flowviz.stokes.kernels import stokeslet_matrix
 
-    points, forces = sw.head_sources(xb, sol.f_flagellum @ sol.rotation)  # docs §7.3
+    points, forces = sw.junction_rule.sources(xb, sol.f_flagellum @ sol.rotation)  # §7.3
     a_hf = stokeslet_matrix(head.collocation, points) @ forces.ravel()
     lhs = head.A @ f_h.ravel() + a_hf
     rigid = np.array([sol.v_t0, sol.v_n0, 0.0]) + sol.omega * np.cross(
@@ -470,7 +473,7 @@ def test_step_powers_are_the_recorded_powers_at_the_same_state(free_run):
     phi, n_plus, n_minus, x0 = sw.unpack(y)
     sol = sw.solve(phi, n_plus, n_minus, x0, lag)
     p_a, p_d = sw.step_powers(sol, n_plus, n_minus, phi)
-    record = sw.record(y, lag)
+    record = record_state(sw, y, lag)
     assert p_a == pytest.approx(float(record["active_power"]), rel=1e-12)
     assert p_d == pytest.approx(float(record["dissipation"]), rel=1e-9)
 
@@ -511,7 +514,7 @@ def test_discrete_energy_identity_is_exact(rng, hydrodynamics):
     n_minus = p.n0 * (1.0 - 0.4 * np.cos(2.0 * s))
     u_d = 0.3 * rng.standard_normal((1, 3)) * np.sin(np.pi * s)[:, None]
     y = sw.pack(phi, n_plus, n_minus, np.zeros(3))
-    record = sw.record(y, u_d)
+    record = record_state(sw, y, u_d)
     sol = sw.solve(phi, n_plus, n_minus, np.zeros(3), u_d)
     eps = 1e-3
     de_dt = (bending_energy(phi + eps * sol.phi_dot) - bending_energy(phi - eps * sol.phi_dot)) / (
@@ -587,16 +590,16 @@ def test_disturbance_rule_converges_with_its_degree():
     assert err["radon7"] < 2e-6, err
 
 
-# -- the compiled rows of the step (issue 13) against the package's primitives ----------
+# -- the compiled rows of the step against the package's primitives ----------------------
 def test_compiled_frame_is_the_flagellum_frame(rng):
-    """swimmer._frame's phi_s, t, n, x are sperm.flagellum's d_ds, tangent, normal, shape."""
+    """system.frame's phi_s, t, n, x are sperm.flagellum's d_ds, tangent, normal, shape."""
     from sperm import flagellum
-    from sperm.swimmer import _frame
+    from sperm.system import frame
 
     nf = 37
     phi = np.cumsum(rng.normal(scale=0.3, size=nf))
     x0 = rng.normal(size=3)
-    phi_s, t, n, x = _frame(phi, x0, flagellum.first_derivative(nf).weights)
+    phi_s, t, n, x = frame(phi, x0, flagellum.first_derivative(nf).weights)
     np.testing.assert_allclose(phi_s, flagellum.d_ds(phi), rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(t, flagellum.tangent(phi), rtol=0, atol=1e-15)
     np.testing.assert_allclose(n, flagellum.normal(phi), rtol=0, atol=1e-15)
@@ -625,26 +628,12 @@ def test_motor_rates_solve_the_linearly_implicit_kinetics(rng, D):
         np.testing.assert_allclose(lhs, rhs, rtol=1e-12, atol=1e-12 * np.abs(rhs).max())
 
 
-def test_inverse3_inverts_badly_scaled_matrices(rng):
-    """The Schur complement's 3 x 3 inverse (swimmer._inverse3) against LAPACK, with
-    rows and columns of very different sizes (the border's units)."""
-    from sperm.swimmer import _inverse3
-
-    for _ in range(20):
-        scale = 10.0 ** rng.uniform(-4, 4, size=3)
-        m = scale[:, None] * rng.normal(size=(3, 3)) * scale[None, ::-1]
-        np.testing.assert_allclose(_inverse3(m) @ m, np.eye(3), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(_inverse3(m), np.linalg.inv(m), rtol=1e-9,
-                                   atol=1e-12 * np.abs(np.linalg.inv(m)).max())
-
-
 def test_border_weights_are_the_adjoint_of_the_flagellum_to_head_rule(rng):
     """sum_j g_k,j . f_j = sum_j w_j b_k,j . f_j - q_k . (A_hf f) for any f (docs §7.3):
     the border rows apply the transpose of the junction rule's sources (A_hf)."""
     from flowviz.stokes.kernels import stokeslet_sum
     from sperm import flagellum
     from sperm.hydro.coupling import ez_cross
-    from sperm.swimmer import rotation
 
     sw = Swimmer(FREE)
     c = sw.coupling
@@ -776,78 +765,11 @@ def test_rate_solves_the_system_of_its_state(rng, base, border_lag):
         np.testing.assert_array_equal(getattr(got, field), getattr(want, field), err_msg=field)
 
 
-def test_band_lu_is_lapacks_dgbtrf(rng):
-    """swimmer._band_lu (LAPACK's dgbtf2 compiled, which dgbtrf calls at these bandwidths)
-    gives dgbtrf's pivots and its factors to round-off (on the AMD EPYC of 2026-12-23 to
-    the last bit; a BLAS may fuse dger's multiply-adds), for the swimmer's own banded
-    matrix and for random banded ones with row interchanges (square, one column, fewer
-    columns than the band), and LAPACK's info for a zero pivot (docs/model.md §7.2)."""
-    from scipy.linalg import lapack
-
-    from sperm.swimmer import _band_lu, _banded_system
-
-    sw = Swimmer(FREE)
-    phi = project_tip(0.4 * np.sin(3.0 * sw.s))
-    p = sw.params
-    n_pm = FREE.n0 * np.ones(sw.nf)
-    assembled = _banded_system(phi, np.zeros(3), n_pm, n_pm, sw.mu_a, p.zeta, 1e-3, sw.scale,
-                               sw._d1.weights, sw._d2.weights, *sw._drag, p.Sp**4, p.mu,
-                               sw._flat_src, sw._flat_dst, sw._n_rows)
-    cases = []
-    for n, kl, ku in ((60, sw._l, sw._u), (9, 3, 2), (1, 2, 2), (4, 6, 7)):
-        ab = np.zeros((2 * kl + ku + 1, n), order="F")
-        ab[kl:] = rng.normal(size=(kl + ku + 1, n))
-        cases.append((ab, kl, ku))
-    singular = cases[1][0].copy(order="F")
-    singular[3 + 2 :, 0] = 0.0  # A[r, 0] = ab[kl + ku + r, 0]: column 0 of A is zero, info 1
-    cases.append((singular, 3, 2))
-    sys_ = sw.system(phi, n_pm, n_pm, np.zeros(3), gamma=1e-3)
-    for ab, kl, ku in cases:
-        lu_ref, piv_ref, info_ref = lapack.dgbtrf(ab.copy(order="F"), kl, ku)
-        lu, piv = ab.copy(order="F"), np.empty(ab.shape[1], dtype=np.int32)
-        info = _band_lu(lu, kl, ku, piv)
-        assert info == info_ref
-        np.testing.assert_array_equal(piv, piv_ref)
-        np.testing.assert_allclose(lu, lu_ref, rtol=0, atol=1e-14 * np.abs(lu_ref).max())
-    assert info_ref == 1  # the singular case, the last
-    assert any(np.any(lapack.dgbtrf(ab.copy(order="F"), kl, ku)[1] != np.arange(ab.shape[1]))
-               for ab, kl, ku in cases[:-1])
-    # the swimmer's system: its factors are dgbtrf's of the assembled matrix
-    lu_ref, piv_ref, _ = lapack.dgbtrf(assembled[4].copy(order="F"), sw._l, sw._u)
-    np.testing.assert_array_equal(sys_.piv, piv_ref)
-    np.testing.assert_allclose(sys_.lu, lu_ref, rtol=0, atol=1e-14 * np.abs(lu_ref).max())
-
-
-def test_band_solve_is_lapacks_dgbtrs(rng):
-    """swimmer._band_solve on dgbtrf's LU equals LAPACK dgbtrs to round-off, for the
-    swimmer's own banded matrix (pivoting included) and for a random banded one with
-    row interchanges, one or several right-hand sides (docs/model.md §8.7)."""
-    from scipy.linalg import lapack
-
-    from sperm.swimmer import _band_solve
-
-    sw = Swimmer(FREE)
-    phi = project_tip(0.4 * np.sin(3.0 * sw.s))
-    sys_ = sw.system(phi, *(FREE.n0 * np.ones((2, sw.nf))), np.zeros(3), gamma=1e-3)
-    n, kl, ku = sys_.lu.shape[1], sw._l, sw._u
-    rand = np.zeros((2 * kl + ku + 1, 60))
-    rand[kl:] = rng.normal(size=(kl + ku + 1, 60))  # a banded matrix in dgbtrf storage
-    lu_r, piv_r, info = lapack.dgbtrf(rand, kl, ku)
-    assert info == 0
-    assert np.any(piv_r != np.arange(60))
-    for lu, piv, size in ((sys_.lu, sys_.piv, n), (lu_r, piv_r, 60)):
-        for m in (1, 4):
-            b = rng.normal(size=(size, m))
-            ref, _ = lapack.dgbtrs(lu, kl, ku, b, piv)
-            np.testing.assert_allclose(_band_solve(lu, kl, ku, piv, b), ref, rtol=0,
-                                       atol=1e-13 * np.abs(ref).max())
-
-
 def test_compiled_combinations_are_the_numpy_expressions(rng):
     """steppers._combine and _milne (Eqs. (8.1), (8.2), (8.4)) and the error norm
-    (swimmer._max_abs) equal their numpy expressions bit for bit, NaN included."""
+    (linalg.max_abs) equal their numpy expressions bit for bit, NaN included."""
+    from sperm.linalg import max_abs
     from sperm.steppers import _combine, _milne
-    from sperm.swimmer import _max_abs
 
     for shape in ((7,), (5, 3)):
         values = tuple(rng.normal(size=shape) for _ in range(3))
@@ -858,11 +780,11 @@ def test_compiled_combinations_are_the_numpy_expressions(rng):
     pred = _combine((1.5, -0.7, 0.2), ys)
     np.testing.assert_array_equal(_milne(y_new, (1.5, -0.7, 0.2), ys, c), c * (y_new - pred))
     v = rng.normal(size=9)
-    assert _max_abs(v) == np.max(np.abs(v))
+    assert max_abs(v) == np.max(np.abs(v))
     v[4] = np.nan
-    assert np.isnan(_max_abs(v))
+    assert np.isnan(max_abs(v))
     v[4] = -np.inf
-    assert _max_abs(v) == np.inf
+    assert max_abs(v) == np.inf
 
 
 def test_state_summary_is_the_checks_numpy_form(rng):

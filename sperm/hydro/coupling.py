@@ -11,10 +11,12 @@ flagellum-to-head operator A_hf f_f = sum_j w_j G(x_h - x_j) f_f,j, whose line r
 on the flagellum's balances through the three border rows of the coupled system
 (:meth:`HeadCoupling.border_weights`, :attr:`HeadCoupling.resistance`), and its
 tractions follow from the solution (:meth:`HeadCoupling.traction`).
-:class:`sperm.swimmer.Swimmer` assembles and solves the system with them.
+sperm.system assembles the coupled system with them (sperm.swimmer.Swimmer solves it).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -35,6 +37,7 @@ __all__ = [
     "MIRROR_SIGN",
     "MIRROR_TOL",
     "HeadCoupling",
+    "Junction",
     "JunctionRule",
     "body_points",
     "border_weights",
@@ -166,16 +169,18 @@ def _mirror_matvec(b, keep, partner, sign, zero, a_inv, u):
 
 
 @njit(cache=True)
-def _slip(scale, v_t0, v_n0, omega, spin, incident):
-    """S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f at the collocation points,
-    raveled (3 Nh,): the right-hand side of the head's tractions, paper Eqs. (27), (29);
-    spin (Nh, 3) the rotation field e_z x (x_h - x(0)), incident (Nh, 3) A_hf f_f."""
+def _slip(scale, v_t0, v_n0, omega, spin, incident, external):
+    """S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f - u_ext at the collocation
+    points, raveled (3 Nh,): the right-hand side of the head's tractions, paper Eqs. (27),
+    (29); spin (Nh, 3) the rotation field e_z x (x_h - x(0)), incident (Nh, 3) A_hf f_f,
+    external (Nh, 3) the flow incident from outside the body, u_ext (zero for one body;
+    zeros leave every number as without it)."""
     nh = spin.shape[0]
     u = np.empty(3 * nh)
     for e in range(nh):
-        u[3 * e] = scale * (v_t0 + omega * spin[e, 0]) - incident[e, 0]
-        u[3 * e + 1] = scale * (v_n0 + omega * spin[e, 1]) - incident[e, 1]
-        u[3 * e + 2] = scale * (omega * spin[e, 2]) - incident[e, 2]
+        u[3 * e] = scale * (v_t0 + omega * spin[e, 0]) - incident[e, 0] - external[e, 0]
+        u[3 * e + 1] = scale * (v_n0 + omega * spin[e, 1]) - incident[e, 1] - external[e, 1]
+        u[3 * e + 2] = scale * (omega * spin[e, 2]) - incident[e, 2] - external[e, 2]
     return u
 
 
@@ -277,24 +282,42 @@ def _to_body(v, R):
     return out
 
 
+class Junction(NamedTuple):
+    """The head's constants of the compiled tractions (:func:`_traction_core`): the
+    junction x(0) (3,), the collocation points (Nh, 3) and their rotation field e_z x
+    (x_h - x(0)) (``spin``), all body frame, S (``scale``), whether A_hf is kept
+    (``nonlocal_``) and the :class:`JunctionRule`'s node_weight, panel_split and
+    panel_sigma."""
+
+    junction: np.ndarray
+    collocation: np.ndarray
+    spin: np.ndarray
+    scale: float
+    nonlocal_: bool
+    node_weight: np.ndarray
+    panel_split: np.ndarray
+    panel_sigma: np.ndarray
+
+
 @njit(cache=True)
-def _traction_core(x, x0, R, f, v_t0, v_n0, omega, junction, node_weight, panel_split,
-                   panel_sigma, collocation, spin, scale, a_inv, b, keep, partner, sign, zero,
-                   nonlocal_, exact):
+def _traction_core(x, x0, R, f, motion, external, head, a_inv, mirror, exact):
     """:meth:`HeadCoupling.traction` in one compiled call: the body-frame sources of
     A_hf f_f (:meth:`JunctionRule.sources`), their Stokeslet sum at the collocation
     points (flowviz.stokes.kernels.serial_sum, ``exact`` its double kernel; zero if not
-    ``nonlocal_``), the slip (:func:`_slip`) and the product with A_hh^-1 (``a_inv``, or
-    its float32 copy; mirror-reduced by ``b`` and the plan of :func:`mirror_plan`, in
-    the same precision, :func:`_mirror_matvec`); (Nh, 3), body frame. x, f (Nf, 3) lab
-    frame, R = R(phi(0))."""
-    nh = collocation.shape[0]
+    ``head.nonlocal_``), the slip (:func:`_slip`, with the external incident flow
+    ``external`` (Nh, 3), body frame) and the product with A_hh^-1 (``a_inv``, or its
+    float32 copy; mirror-reduced by ``mirror``, the (B, keep, partner, sign, zero) of
+    :func:`mirror_plan` in the same precision, :func:`_mirror_matvec`); (Nh, 3), body
+    frame. x, f (Nf, 3) lab frame, R = R(phi(0)), motion = (v_t0, v_n0, dphi/dt(0)),
+    ``head`` the :class:`Junction`."""
+    nh = head.collocation.shape[0]
     incident = np.zeros((nh, 3))
-    if nonlocal_:
-        points = _rule_points(body_points(x, x0, R, junction), panel_sigma)
-        forces = _rule_forces(_to_body(f, R), node_weight, panel_split)
-        serial_sum(collocation, pack_sources(points, forces, _PAD), incident, exact)
-    u = _slip(scale, v_t0, v_n0, omega, spin, incident)
+    if head.nonlocal_:
+        points = _rule_points(body_points(x, x0, R, head.junction), head.panel_sigma)
+        forces = _rule_forces(_to_body(f, R), head.node_weight, head.panel_split)
+        serial_sum(head.collocation, pack_sources(points, forces, _PAD), incident, exact)
+    u = _slip(head.scale, motion[0], motion[1], motion[2], head.spin, incident, external)
+    b, keep, partner, sign, zero = mirror
     return _mirror_matvec(b, keep, partner, sign, zero, a_inv, u).reshape((nh, 3))
 
 
@@ -411,6 +434,11 @@ class HeadCoupling:
         unit[2] = self.spin
         #: (3, 3) S times the functionals of the unit motions: the border block D
         self.resistance = scale * (self.q.reshape(3, -1) @ unit.reshape(3, -1).T)
+        #: the constants of the compiled tractions
+        self.constants = Junction(self.junction, self.collocation, self.spin, float(scale),
+                                  bool(nonlocal_), rule.node_weight, rule.panel_split,
+                                  rule.panel_sigma)
+        self._no_incident = np.zeros((nh, 3))  # u_ext of one body
 
     def body_points(self, sol) -> np.ndarray:
         """Flagellum points of a solution in the head's body frame, R^T (x - x0) + x_junction,
@@ -437,8 +465,8 @@ class HeadCoupling:
         sum_j w_j g_k(x_j) . f_f,j + S (R_k . (v_t0, v_n0, phidot_0)) = 0 with
         g_0 = t(0) - P_0, g_1 = n(0) - P_1, g_2 = e_z x (x - x0) - P_2, where
         P_k are the sums of :meth:`border_sums` (the adjoint of A_hf applied to q_k;
-        sperm.swimmer builds its border rows from the same two steps in one compiled
-        call after the sums).
+        sperm.system.border_rows builds the border rows from the same two steps in one
+        compiled call after the sums).
 
         Parameters
         ----------
@@ -459,16 +487,22 @@ class HeadCoupling:
         return border_weights(self.border_sums(R, x, x0), t[0], n[0], x, x0, s_weight,
                                self.rule.node_weight, self.rule.panel_split, R)
 
-    def traction(self, sol, precision: str = "double") -> np.ndarray:
+    def traction(self, sol, precision: str = "double", incident=None) -> np.ndarray:
         """Head tractions on the fluid in the BODY frame, (Nh, 3).
 
-        f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f],
+        f_h = A_hh^-1 [S (v(0) + dphi/dt(0) e_z x (x_h - x(0))) - A_hf f_f - u_ext],
         paper Eqs. (27), (29);
         A_hf f_f = sum_j w_j G(x_h - x_j) f_f,j. Rotate to the lab frame with
-        ``f @ sol.rotation.T``. ``precision`` "single" applies A_hh^-1 in its float32
-        copy, summed in float64: about 3e-8 relative to the float64 product (entries
-        rounded to 2^-24, errors of random sign) at half the memory traffic of this
-        memory-bound product, for the time step's disturbance velocity; "double"
+        ``f @ sol.rotation.T``. ``incident`` : None (one body: u_ext = 0) or the flow
+        incident on the head from outside the body, u_ext (Nh, 3) at the collocation
+        points (:meth:`collocation_points`), lab frame, in the units of the Stokeslet sums
+        (those of A_hf f_f and of u^d: the sums of other bodies' point forces). With it
+        the head's force and torque balances gain the known terms q_k . u_ext (body
+        frame) on the right-hand side of the border rows (docs/model.md §7.3), which a
+        layer of several bodies adds. ``precision`` "single" applies A_hh^-1 in its
+        float32 copy, summed in float64: about 3e-8 relative to the float64 product
+        (entries rounded to 2^-24, errors of random sign) at half the memory traffic of
+        this memory-bound product, for the time step's disturbance velocity; "double"
         (the records) keeps the cell force- and torque-free to round-off. A planar
         swimmer's right-hand side is mirror-symmetric in its plane, so the product is
         the mirror-reduced one (:func:`mirror_plan`, a quarter of the traffic) where the
@@ -476,10 +510,20 @@ class HeadCoupling:
         """
         precision = checks.precision(precision)
         a_inv = self.A_inv if precision == "double" else self.A_inv32
-        rule = self.rule
-        return _traction_core(sol.x, sol.x0, sol.rotation, sol.f_flagellum, float(sol.v_t0),
-                              float(sol.v_n0), float(sol.omega), self.junction,
-                              rule.node_weight, rule.panel_split, rule.panel_sigma,
-                              self.collocation, self.spin, float(self.scale), a_inv,
-                              *self.mirror[precision], self.nonlocal_, double_exact())
+        R = sol.rotation
+        if incident is None:
+            external = self._no_incident
+        else:
+            external = np.asarray(incident, dtype=np.float64)
+            if external.shape != self.collocation.shape:
+                raise ValueError(f"incident must have shape {self.collocation.shape}, got "
+                                 f"{external.shape}")
+            external = _to_body(np.ascontiguousarray(external), R)
+        motion = (float(sol.v_t0), float(sol.v_n0), float(sol.omega))
+        return _traction_core(sol.x, sol.x0, R, sol.f_flagellum, motion, external,
+                              self.constants, a_inv, self.mirror[precision], double_exact())
 
+    def collocation_points(self, R, x0) -> np.ndarray:
+        """The collocation points in the lab frame, x0 + R (x_h - x_junction), (Nh, 3):
+        where the head's no-slip holds (the targets of an incident flow u_ext)."""
+        return x0 + (self.collocation - self.junction) @ R.T
