@@ -382,15 +382,16 @@ class Swimmer:
         (points, forces), (Nf + Nh q, 3) each.
 
         The flagellum's nodes x_j with w_j f_f,j (the grid's trapezoid weights), then for
-        a free head the points of the regular rule of H (Params.disturbance_rule, q per
-        element) with their weights times the element's traction f_h (f_head_body
-        (Nh, 3) body frame, :meth:`head_traction`): the Stokeslet sum of these forces
-        is this body's flow away from it (units of u^d).
+        a free head the points of the head's own rule (HeadModel.layer, q per element,
+        whose weights give the head's areas and torque arms) with their weights times
+        the element's traction f_h (f_head_body (Nh, 3) body frame, :meth:`head_traction`):
+        force- and torque-free as the cell is; the Stokeslet sum of these forces is this
+        body's flow away from it (units of u^d).
         """
         points, forces = sol.x, self.w[:, None] * sol.f_flagellum
         if not self.free:
             return points, forces
-        layer = self.head.layer_of(self.params.disturbance_rule)
+        layer = self.head.layer
         R = sol.rotation
         q = layer.weights.shape[0] // self.head.n_triangles
         head_points = sol.x0 + (layer.points - self.junction) @ R.T
