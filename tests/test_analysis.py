@@ -408,6 +408,36 @@ def test_analyze_decaying_run_does_not_raise():
     assert m["wave_direction"] == "none"
 
 
+def test_analyze_irregular_large_beat_gives_its_dominant_frequency_and_amplitude():
+    """A large beat whose amplitude wanders from beat to beat at a wandering phase
+    (flowviz.runfile.periodic "irregular"): measured over whole dominant periods,
+    not NaN; its dominant frequency is the wave's."""
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 60.0, 0.02)
+    beats = np.arange(t[-1] / PERIOD + 2)
+    amp = np.interp(t / PERIOD, beats, 1.5 * (1.0 + 0.1 * rng.standard_normal(beats.size)))
+    phase = 2 * np.pi * t / PERIOD + 0.6 * np.sin(2 * np.pi * t / (4.3 * PERIOD))
+    phi = amp[:, None] / (2 * np.pi) * np.sin(2 * np.pi * S[None, :] - phase[:, None])
+    m = analyze(make_run(t, phi, path(t)), tau0=0.05)
+    assert m["reason"] == "irregular"
+    assert m["oscillating"] is False  # not a steady beat: a loop does not settle on it
+    assert m["frequency"] == pytest.approx(1 / PERIOD, rel=0.05)
+    assert m["dominant_frequency_hz"] == pytest.approx(m["frequency"] / 0.05, rel=1e-12)
+    assert m["n_beats"] >= 5
+    assert m["wave_direction"] == "base-to-tip"
+    assert m["wave_amplitude"] > 0.0
+    assert math.isfinite(m["amplitude"])
+
+
+@pytest.mark.parametrize("tau0", [0.04, 0.05])
+def test_frequency_in_hz_carries_its_tau0_and_scales_as_its_inverse(tau0):
+    t = T_RUN
+    m = analyze(make_run(t, wave_phi(t), path(t)), tau0=tau0)
+    assert m["tau0"] == tau0
+    assert m["frequency_hz"] * tau0 == pytest.approx(1 / PERIOD, rel=1e-5)
+    assert m["dominant_frequency_hz"] == pytest.approx(m["frequency_hz"], rel=1e-12)
+
+
 def test_analyze_straight_and_non_finite_runs():
     t = T_RUN
     straight = analyze(make_run(t, np.zeros((t.size, NF)), path(t)))

@@ -133,3 +133,48 @@ def test_bad_options_raise_naming_them(option, value):
     t = np.arange(0.0, 10.0, 0.1)
     with pytest.raises(ValueError, match=option):
         periodicity(t, np.sin(t), **{option: value})
+
+
+def test_large_irregular_beat_is_irregular_not_decaying():
+    """A large beat whose amplitude wanders by +-10 % from beat to beat, at a drifting
+    phase (no exact period): "irregular", with its dominant period, not "decaying"."""
+    rng = np.random.default_rng(0)  # the amplitudes' random walk must show no trend
+    t = np.arange(0.0, 60.0, 0.02)
+    period = 3.16
+    beats = np.arange(t[-1] / period + 2)
+    amplitude = np.interp(t / period, beats, 1.0 + 0.1 * rng.standard_normal(beats.size))
+    phase = 2 * np.pi * t / period + 0.6 * np.sin(2 * np.pi * t / (4.3 * period))
+    x = amplitude[:, None] * np.sin(2 * np.pi * S[None, :] - phase[:, None])
+    p = periodicity(t, x)
+    assert p.reason == "irregular"
+    assert not p.oscillating
+    assert p.beating
+    assert abs(p.dominant_period - period) / period < 0.05
+    assert p.n_beats >= 5
+    np.testing.assert_allclose(np.diff(p.beat_edges), p.dominant_period, rtol=1e-12)
+
+
+def test_decaying_beat_stays_decaying_with_scatter(rng):
+    """A beat decaying at 5 % per beat with 1 % scatter of its amplitudes: "decaying"."""
+    t = np.arange(0.0, 60.0, 0.02)
+    period = 3.16
+    beats = np.arange(t[-1] / period + 2)
+    scatter = np.interp(t / period, beats, 1.0 + 0.01 * rng.standard_normal(beats.size))
+    x = (0.95 ** (t / period) * scatter)[:, None] * wave(t, period)
+    p = periodicity(t, x)
+    assert p.reason == "decaying"
+    assert not p.beating
+    assert p.envelope_change < -0.03
+
+
+def test_multi_periodic_beat_names_its_fast_beat():
+    """Three fast beats of unequal size per period: "multi-periodic", T = 3 T_d."""
+    t = np.arange(0.0, 80.0, 0.02)
+    fast = 1.62
+    arg = 2 * np.pi * S[None, :] - 2 * np.pi * t[:, None] / fast
+    x = (1.0 + 0.6 * np.sin(2 * np.pi * t / (3 * fast)))[:, None] * np.sin(arg)
+    p = periodicity(t, x)
+    assert p.oscillating
+    assert p.reason == "multi-periodic"
+    assert p.period == pytest.approx(3 * fast, rel=1e-4)
+    assert p.dominant_period == pytest.approx(fast, rel=1e-4)

@@ -26,7 +26,20 @@ one component per grid point s):
    it is not flat, the window holds at least ``min_beats`` whole periods, and
    its per-beat amplitude (the root-mean-square over components and over each
    beat) neither decays nor grows: the log-linear fit of the amplitudes of the
-   successive beats changes by less than ``envelope_tol`` per beat.
+   successive beats changes by less than ``envelope_tol`` per beat, or, over
+   three beats or more, by less than _TREND_T standard errors of its slope (a
+   trend within the beat-to-beat scatter is no decay);
+5. the dominant period T_d is the fast beat: the inverse of the peak of the
+   power spectrum (summed over components, Hann window). A periodic signal
+   whose period holds m >= 2 fast beats (T within _MULTIPLE_TOL of m T_d) is
+   "multi-periodic" (still oscillating, T_d = T / m); a signal that is neither
+   periodic nor steady, but whose trend lies within its scatter or whose power
+   is concentrated in its dominant peak (at least _PEAK_SHARE of it within two
+   bins), is "irregular": not
+   oscillating, but its dominant period and the whole dominant periods of the
+   window (``beat_period``, ``beat_edges``) are given, so that its frequency
+   and amplitude can be measured. A steady decay or growth is still
+   "decaying" or "growing", noise "not periodic".
 
 Automatic transient (``transient=None``): a provisional period T0 is found on
 the second half of the record; the record is cut into beats of length T0
@@ -54,6 +67,14 @@ _UNIFORM_RTOL = 1e-6
 _PEAK_FRACTION = 0.9
 #: components transformed together in the autocorrelation
 _FFT_COLUMNS = 16
+#: a trend of the beat amplitudes is a decay or growth only if its slope exceeds this
+#: many standard errors (over three beats or more; two beats cannot show a scatter)
+_TREND_T = 3.0
+#: share of the power within two bins of the dominant spectral peak above which a
+#: signal that is not periodic is an irregular beat rather than noise
+_PEAK_SHARE = 0.5
+#: tolerance on period / dominant period being a whole number m >= 2 (multi-periodic)
+_MULTIPLE_TOL = 0.05
 
 
 @dataclass(frozen=True)
@@ -65,8 +86,9 @@ class Periodicity:
     oscillating : bool
         True if the signal is periodic with a steady amplitude in the window.
     reason : str
-        "periodic", or why it is not: "too short", "flat", "not periodic",
-        "decaying", "growing".
+        "periodic" or "multi-periodic" (oscillating), or why it is not: "irregular"
+        (a beat, not steady: its dominant period is given), "too short", "flat",
+        "not periodic", "decaying", "growing".
     t_start, t_end : float
         The analysis window (after the transient); t_end is the last sample.
     n_beats : int
@@ -76,6 +98,10 @@ class Periodicity:
         periodic signal, NaN if no candidate period was found).
     envelope_change : float
         Relative change of the per-beat amplitude per beat (NaN if not measured).
+    dominant_period : float
+        The fast beat T_d (module docstring, step 5): the period itself for a
+        simple periodic signal, period / m for a multi-periodic one, the
+        dominant period of an irregular one; NaN otherwise.
     """
 
     period: float
@@ -86,6 +112,7 @@ class Periodicity:
     n_beats: int
     correlation: float
     envelope_change: float
+    dominant_period: float = math.nan
 
     @property
     def frequency(self) -> float:
@@ -93,15 +120,35 @@ class Periodicity:
         return 1.0 / self.period if self.oscillating else math.nan
 
     @property
-    def beat_edges(self) -> np.ndarray:
-        """Times t_end - (n_beats - k) T, k = 0..n_beats: the whole beats ending at t_end.
+    def dominant_frequency(self) -> float:
+        """1 / dominant_period, the fast beat's frequency (NaN where undefined)."""
+        return 1.0 / self.dominant_period
 
-        Empty if not oscillating. Whole-beat averages and integrals are taken over
+    @property
+    def beating(self) -> bool:
+        """True if the signal beats, steadily (oscillating) or irregularly."""
+        return self.oscillating or self.reason == "irregular"
+
+    @property
+    def beat_period(self) -> float:
+        """The period the beats are cut by: period when oscillating, the dominant
+        period when irregular, NaN otherwise."""
+        if self.oscillating:
+            return self.period
+        return self.dominant_period if self.reason == "irregular" else math.nan
+
+    @property
+    def beat_edges(self) -> np.ndarray:
+        """Times t_end - (n_beats - k) T, k = 0..n_beats (T = beat_period): the whole
+        beats ending at t_end.
+
+        Empty unless beating. Whole-beat averages and integrals are taken over
         [beat_edges[0], beat_edges[-1]].
         """
-        if not self.oscillating:
+        if not self.beating:
             return np.empty(0)
-        return self.t_end - self.period * np.arange(self.n_beats, -1, -1, dtype=np.float64)
+        return self.t_end - self.beat_period * np.arange(self.n_beats, -1, -1,
+                                                         dtype=np.float64)
 
 
 def _validate(t, signal) -> tuple[np.ndarray, np.ndarray]:
@@ -211,11 +258,43 @@ def _beat_amplitudes(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return out
 
 
-def _envelope_change(amplitudes: np.ndarray) -> float:
-    """exp(b) - 1 for the least-squares fit log a_k = a + b k of the beat amplitudes."""
+def _envelope_trend(amplitudes: np.ndarray) -> tuple[float, bool]:
+    """(exp(b) - 1, significant) for the least-squares fit log a_k = a + b k of the
+    beat amplitudes; significant: |b| > _TREND_T standard errors of b (always for two
+    beats, whose fit has no residual)."""
     k = np.arange(amplitudes.size, dtype=np.float64)
-    b = np.polyfit(k, np.log(amplitudes), 1)[0]
-    return math.expm1(b)
+    b, a = np.polyfit(k, np.log(amplitudes), 1)
+    if amplitudes.size < 3:
+        return math.expm1(b), True
+    residual = np.log(amplitudes) - (a + b * k)
+    stderr = math.sqrt(float(residual @ residual) / (k.size - 2)
+                       / float(((k - k.mean()) ** 2).sum()))
+    return math.expm1(b), abs(b) > _TREND_T * stderr
+
+
+def _dominant_lag(x: np.ndarray) -> tuple[float, float]:
+    """(dominant period in samples, share of the power within two bins of its peak).
+
+    The peak of the power spectrum summed over components (Hann window; parabolic
+    interpolation in log power); (nan, nan) without a peak between the zero and the
+    Nyquist frequencies.
+    """
+    n = x.shape[0]
+    power = np.zeros(n // 2 + 1)
+    window = np.hanning(n)[:, None]
+    for c in range(0, x.shape[1], _FFT_COLUMNS):
+        spec = np.fft.rfft(x[:, c : c + _FFT_COLUMNS] * window, axis=0)
+        power += (spec.real**2 + spec.imag**2).sum(axis=1)
+    power[0] = 0.0
+    k = int(np.argmax(power))
+    total = float(power.sum())
+    if not (0 < k < power.size - 1) or total <= 0.0:
+        return math.nan, math.nan
+    share = float(power[max(k - 2, 1) : k + 3].sum()) / total
+    a, b, c = np.log(np.maximum(power[k - 1 : k + 2], 1e-300))
+    curv = a - 2.0 * b + c
+    lag = n / (k + (0.5 * (a - c) / curv if curv < 0.0 else 0.0))
+    return lag, share
 
 
 def periodicity(
@@ -277,8 +356,9 @@ def periodicity(
     dt = (t[-1] - t[0]) / (t.size - 1)
     n = t.size
 
-    def verdict(i0: int, reason: str, corr=math.nan, env=math.nan) -> Periodicity:
-        return Periodicity(math.nan, False, reason, float(t[i0]), float(t[-1]), 0, corr, env)
+    def verdict(i0: int, reason: str) -> Periodicity:
+        return Periodicity(math.nan, False, reason, float(t[i0]), float(t[-1]), 0, math.nan,
+                           math.nan)
 
     if transient is None:
         i0 = n // 2
@@ -299,36 +379,79 @@ def periodicity(
         if i0 >= n:
             return verdict(n - 1, "too short")
 
+    beat = _judge(t, x, i0, min_beats, min_correlation, envelope_tol, atol)
+    if transient is None and beat.reason in ("decaying", "growing") and i0 > n // 2:
+        # an irregular envelope settles late: a trend seen over the last few beats
+        # only is judged again over the second half of the record
+        half = _judge(t, x, n // 2, min_beats, min_correlation, envelope_tol, atol)
+        if half.reason not in ("decaying", "growing", "too short"):
+            return half
+    return beat
+
+
+def _judge(t, x, i0: int, min_beats: int, min_correlation: float, envelope_tol: float,
+           atol: float) -> Periodicity:
+    """Steps 3-5 of the module docstring on the window x[i0:] (uniform samples)."""
+    dt = (t[-1] - t[0]) / (t.size - 1)
+
+    def verdict(reason: str, corr=math.nan, env=math.nan) -> Periodicity:
+        return Periodicity(math.nan, False, reason, float(t[i0]), float(t[-1]), 0, corr, env)
+
+    def irregular(reason: str, xd, lag_d, corr=math.nan, env=math.nan,
+                  scattered=False, share=math.nan) -> Periodicity:
+        """An irregular beat where the window holds min_beats dominant periods and
+        its envelope trend is scatter (or its power sits in the dominant peak);
+        else the verdict ``reason``."""
+        nd = int((xd.shape[0] - 1) // lag_d) if math.isfinite(lag_d) else 0
+        if nd < min_beats or not (scattered or share >= _PEAK_SHARE):
+            return verdict(reason, corr, env)
+        if not scattered:  # a steady decay or growth over the dominant periods stays one
+            edges = np.rint(xd.shape[0] - 1 - lag_d * np.arange(nd, -1, -1)).astype(int)
+            change, significant = _envelope_trend(_beat_amplitudes(xd, edges))
+            if significant and abs(change) > envelope_tol:
+                return verdict("decaying" if change < 0 else "growing", corr, change)
+        return Periodicity(math.nan, False, "irregular", float(t[i0]), float(t[-1]), nd,
+                           corr, env, lag_d * dt)
+
     window = x[i0:]
     if window.shape[0] < 2 * min_beats + 1:
-        return verdict(i0, "too short")
+        return verdict("too short")
     xd = _detrend(window)
     if np.sqrt((xd**2).sum(axis=1).mean()) <= atol:
-        return verdict(i0, "flat")
+        return verdict("flat")
     lag, corr = _autocorrelation_period(xd)
+    lag_d, share = _dominant_lag(xd)
     if not math.isfinite(lag):
-        return verdict(i0, "not periodic")
+        return irregular("not periodic", xd, lag_d, share=share)
     if corr < min_correlation:
-        return verdict(i0, "not periodic", corr)
+        return irregular("not periodic", xd, lag_d, corr, share=share)
     nb = int((window.shape[0] - 1) // lag)
     if nb < min_beats:
-        return verdict(i0, "too short", corr)
+        return verdict("too short", corr)
     edges = np.rint(window.shape[0] - 1 - lag * np.arange(nb, -1, -1)).astype(int)
     amp = _beat_amplitudes(window, edges)
     if amp.min() <= atol:
-        return verdict(i0, "flat", corr)
-    env = _envelope_change(amp)
+        return verdict("flat", corr)
+    env, significant = _envelope_trend(amp)
     if abs(env) > envelope_tol:
-        return verdict(i0, "decaying" if env < 0 else "growing", corr, env)
+        reason = "decaying" if env < 0 else "growing"
+        if significant and nb >= 3:
+            return verdict(reason, corr, env)
+        # within the scatter, or two beats that cannot show one: judged again over
+        # the dominant periods
+        return irregular(reason, xd, lag_d, corr, env, scattered=not significant, share=1.0)
+    m = round(lag / lag_d) if math.isfinite(lag_d) else 1
+    multiple = m >= 2 and abs(lag / lag_d - m) <= _MULTIPLE_TOL * m
     return Periodicity(
         period=lag * dt,
         oscillating=True,
-        reason="periodic",
+        reason="multi-periodic" if multiple else "periodic",
         t_start=float(t[i0]),
         t_end=float(t[-1]),
         n_beats=nb,
         correlation=corr,
         envelope_change=env,
+        dominant_period=lag * dt / (m if multiple else 1),
     )
 
 

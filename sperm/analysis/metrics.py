@@ -5,7 +5,8 @@ path metrics (sperm.analysis.beat), the PCA of the curvature
 (sperm.analysis.pca) and the energy budget and efficiency
 (sperm.analysis.energy), all over the whole beats after the transient
 (docs/model.md §10). A run that does not oscillate is not an error: it gives
-oscillating = False, its reason, and NaN metrics.
+oscillating = False, its reason, and NaN metrics; an irregular beat (reason
+"irregular", flowviz.runfile.periodic) is measured over whole dominant periods.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ class RunAnalysis:
         if self.head is None or self.energy is None:
             return math.nan
         return swimming_efficiency(
-            self.head_drag, self.head.speed, self.beat.period, self.energy.dissipated_work
+            self.head_drag, self.head.speed, self.beat.beat_period, self.energy.dissipated_work
         )
 
     def summary(self) -> dict:
@@ -99,12 +100,14 @@ class RunAnalysis:
         return {
             "oscillating": bool(b.oscillating),
             "reason": b.reason,
-            "period": float(b.period),
-            "frequency": float(b.frequency),
-            "frequency_hz": float(b.frequency) / self.tau0,
+            "period": float(b.beat_period),
+            "frequency": 1.0 / float(b.beat_period),
+            "frequency_hz": 1.0 / (float(b.beat_period) * self.tau0),
+            "dominant_frequency": float(b.dominant_frequency),
+            "dominant_frequency_hz": float(b.dominant_frequency) / self.tau0,
             "tau0": self.tau0,
             "n_beats": int(b.n_beats),
-            "t_start": float(b.beat_edges[0]) if b.oscillating else float(b.t_start),
+            "t_start": float(b.beat_edges[0]) if b.beating else float(b.t_start),
             "t_end": float(b.t_end),
             "amplitude": h.amplitude if h else nan,
             "amplitude_max": h.amplitude_max if h else nan,
@@ -251,7 +254,7 @@ def analyze_run(
         t1 = float(t[-1]) if t.size else math.nan
         beat = Periodicity(math.nan, False, beat, t0, t1, 0, math.nan, math.nan)
         return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag, track)
-    if not beat.oscillating:
+    if not beat.beating:
         return RunAnalysis(beat, float(tau0), None, None, None, None, head_drag, track)
     edges = beat.beat_edges
     semi_axes = ds.attrs.get("head_semi_axes", (0.0, 0.0, 0.0))
@@ -265,7 +268,7 @@ def analyze_run(
     head = path_of(track)
     junction = head if track == "junction" else path_of("junction")
     s = np.asarray(ds["s"].values, dtype=np.float64)
-    wave = travelling_wave(t, kappa, s, beat.period, edges[0], edges[-1])
+    wave = travelling_wave(t, kappa, s, beat.beat_period, edges[0], edges[-1])
     inside = (t >= edges[0]) & (t <= edges[-1])
     pca = curvature_pca(kappa[inside], arrays["s_weight"])
     works = {}
@@ -301,8 +304,12 @@ def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = Non
     Returns
     -------
     dict
-        oscillating (bool), reason (str), period, frequency (1/tau0 units),
-        frequency_hz, tau0 (s), n_beats, t_start, t_end (the whole beats analysed),
+        oscillating (bool), reason (str: "periodic", "multi-periodic", "irregular" or
+        why it does not beat), period (of an irregular beat: its dominant period),
+        frequency (1/tau0 units), frequency_hz (at tau0), dominant_frequency and
+        dominant_frequency_hz (the fast beat: frequency but for a multi-periodic beat,
+        whose period holds several), tau0 (s), n_beats, t_start, t_end (the whole
+        beats analysed),
         amplitude, amplitude_max (the tracked point's range across the path),
         wave_amplitude (half the widest range along the flagellum), speed,
         wave_direction (str), wave_number, mode
@@ -311,8 +318,9 @@ def analyze(source, *, tau0: float = DEFAULT_TAU0, transient: float | None = Non
         point whose path gives amplitude, speed and concavity), pca_variance
         (fraction captured by the first two PCA modes), pca_variance_1,
         pca_variance_2, efficiency, energy_residual, energy_closure, active_work,
-        dissipated_work (per beat), head_drag (C_f). A run that does not oscillate
-        gives oscillating = False and NaN metrics, no error.
+        dissipated_work (per beat), head_drag (C_f). A run that does not beat gives
+        oscillating = False and NaN metrics, no error; an irregular one gives
+        oscillating = False and its metrics over whole dominant periods.
 
     Raises
     ------

@@ -17,6 +17,7 @@ _LINES = (
     ("period", "period T", "{:.6g} tau0"),
     ("frequency", "frequency f", "{:.6g} / tau0"),
     ("frequency_hz", "frequency", "{:.4g} Hz"),
+    ("dominant_frequency_hz", "fast beat", "{:.4g} Hz"),
     ("n_beats", "whole beats analysed", "{:d}"),
     ("t_start", "from time", "{:.6g} tau0"),
     ("amplitude", "amplitude A", "{:.5g} L"),
@@ -50,9 +51,10 @@ def summary_text(path: str, metrics: dict) -> str:
     """A readable summary of the metrics."""
     lines = [f"{path}: tau0 = {metrics['tau0'] * 1e3:g} ms for Hz, path of the "
              f"{metrics.get('track', TRACKED_POINTS[0])}"]
-    if not metrics["oscillating"]:
+    if not math.isfinite(metrics["period"]):
         lines.append(f"  not oscillating ({metrics['reason']})")
         return "\n".join(lines)
+    lines.append(f"  {'beat':<24} {metrics['reason']}")
     for key, label, fmt in _LINES:
         value = metrics[key]
         undefined = isinstance(value, float) and not math.isfinite(value)
