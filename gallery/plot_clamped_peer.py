@@ -16,14 +16,21 @@ article's Sp = 9 and 11 (the package's Sp = xi_perp^(1/4) Sp_2019, docs/model.md
 ones at a higher frequency.
 
 The package's points are the sweep kept in the repository,
-gallery/data/clamped_2019.nc, made by
+gallery/data/clamped_2019.nc, made by its stored ``command`` attribute (every
+parameter explicit; tests/test_stored_data.py reruns one point of it):
 
-    sperm sweep --Sp 4.8313,5.9049 --mu-a 3000:14000:1000 --base clamped \\
-        --zeta 0.3 --D 0 --epsilon 0.004 --nf 61 --t-end 40 --workers 1 --out sweep/
+    sperm sweep --Sp 4.8313,5.9049 \\
+        --mu-a 3000,4000,5000,6000,7000,8000,9000,10000,11000,12000,13000,14000 \\
+        --t-end 40 --tau0 0.05 --out sweep --mu 100 --zeta 0.3 --eta 0.14 --fbar 2 \\
+        --D 0 --epsilon 0.004 --nf 61 --nh 320 --dt 0.0025 --tol 0.0004 \\
+        --lag-interval 0.01 --lag-tol 0.2 --save-every 8 --seed 0 --perturbation 0.001 \\
+        --mu-a-rate 0 --mu-a-t0 0 --base clamped --hydrodynamics nonlocal --scheme sbdf3 \\
+        --disturbance-rule strang3 --head-semi-axes 0.1,0.05,0.05 --workers 1
 
-(24 runs, about 14 min on one core). Without that file, and with --tiny, the
-script runs a coarse sweep itself into output/clamped_2019/. Runtime: 2 s with the
-stored sweep; about 20 s with --tiny (2 short runs, too short to beat: no markers).
+(24 runs, about 3 min on one core; --workers does not change the result). Without
+that file, and with --tiny, the script runs a coarse sweep itself into
+output/clamped_2019/. Runtime: 2 s with the stored sweep; about 20 s with --tiny (2
+short runs, too short to beat: no markers).
 """
 
 # %%
@@ -53,9 +60,10 @@ else:
         "sweep", "--Sp", "4.8313", "--mu-a", "5000,8000", "--base", "clamped",
         "--zeta", "0.3", "--D", "0", "--epsilon", "0.004", "--nf", "21",
         "--t-end", "0.5" if run.tiny else "40", "--dt", f"{run.dt:g}",
-        "--workers", "1", "--out", str(out), "--no-progress",
+        "--tau0", f"{TAU0_2019:g}", "--workers", "1", "--out", str(out), "--no-progress",
     ], check=True)
     sweep = xr.load_dataset(out / "summary.nc")
+assert sweep.frequency_hz.attrs["tau0"] == TAU0_2019, "the sweep's Hz are at another tau0"
 rows = [line.split(",") for line in (DATA / "published_2019_fig5.csv").read_text().splitlines()
         if line and not line.startswith("#")][1:]
 
@@ -77,7 +85,7 @@ for sp, (colour, light) in zip(sweep.Sp.values, COLOURS, strict=False):
     row = sweep.sel(Sp=sp)
     mu = row.mu_a.values
     amp = row.wave_amplitude.values
-    f_hz = row.frequency.values / TAU0_2019
+    f_hz = row.frequency_hz.values
     direction = row.wave_direction.values.astype(str)
     for m, a, f, d in zip(mu, amp, f_hz, direction, strict=True):
         if not (np.isfinite(a) and np.isfinite(f)):

@@ -33,6 +33,7 @@ import numpy as np
 
 from flowviz.runfile import checks
 from flowviz.runfile.contract import CONVENTIONS
+from sperm.analysis.metrics import DEFAULT_TAU0
 from sperm.io import open_run, read_attrs, run_progress, state_at
 from sperm.params import ParameterError, Params
 from sperm.sweeps import (
@@ -61,7 +62,8 @@ LOOP_NAME = "loop.nc"
 BRANCHES = ("up", "down")
 #: metrics of sperm.analyze kept in loop.nc (NaN where a point has none), and the
 #: point's drift (sperm.analysis.amplitude_drift)
-LOOP_METRICS = ("amplitude", "concavity", "mode", "frequency", "speed", "head_rotation",
+LOOP_METRICS = ("amplitude", "concavity", "mode", "frequency", "frequency_hz", "speed",
+                "head_rotation",
                 "wave_number", "pca_variance", "period", "n_beats", "drift")
 #: |drift| (sperm.analysis.amplitude_drift) above this marks a point as not settled
 #: (the CLI says so)
@@ -85,15 +87,16 @@ def _grid(t: float, interval: float) -> float:
 
 
 def _analyse(path: Path, target: float, interval: float, transient: float,
-             track: str | None, beats: int) -> tuple[dict, float]:
-    """sperm.analyze of the records of ``path`` up to ``target``, and their last time;
-    once ``beats`` whole beats are found, the metrics hold their amplitude_drift too."""
+             track: str | None, beats: int, tau0: float) -> tuple[dict, float]:
+    """sperm.analyze of the records of ``path`` up to ``target`` (Hz at ``tau0``), and
+    their last time; once ``beats`` whole beats are found, the metrics hold their
+    amplitude_drift too."""
     from sperm.analysis import amplitude_drift, analyze
 
     kw = {} if track is None else {"track": track}
     with open_run(path) as ds:
         part = ds.sel(time=slice(None, target + 0.5 * interval)).load()
-    metrics = analyze(part, transient=transient, **kw)
+    metrics = analyze(part, tau0=tau0, transient=transient, **kw)
     if metrics["oscillating"] and metrics["n_beats"] >= beats:
         metrics["drift"] = amplitude_drift(part, metrics["t_start"], metrics["t_end"], **kw)
     return metrics, float(part.time.values[-1])
@@ -123,7 +126,7 @@ def _check_start(path: Path, state) -> None:
 
 def loop_point(fields: Mapping[str, Any], path: str, after: Mapping[str, Any] | None, *,
                beats: int, transient: float, max_time: float, track: str | None = None,
-               flush_every: int | None = None) -> dict[str, Any]:
+               flush_every: int | None = None, tau0: float = DEFAULT_TAU0) -> dict[str, Any]:
     """One point of a branch, as a dask task: run it to enough beats, then analyse it.
 
     Parameters
@@ -137,6 +140,7 @@ def loop_point(fields: Mapping[str, Any], path: str, after: Mapping[str, Any] | 
     max_time : longest run of the point (tau0, from its start)
     track : sperm.analyze's tracked point (None: its default)
     flush_every : records between flushes of the run file
+    tau0 : motor correlation time (s) of frequency_hz
 
     The point runs to its start + transient + (beats + 1) PERIOD_GUESS; while
     sperm.analyze of its records up to the current end finds fewer than
@@ -174,7 +178,7 @@ def loop_point(fields: Mapping[str, Any], path: str, after: Mapping[str, Any] | 
         while True:
             actions.append(run_to(params, path, target, flush_every=flush_every,
                                   initial=state))
-            metrics, t_last = _analyse(path, target, interval, transient, track, beats)
+            metrics, t_last = _analyse(path, target, interval, transient, track, beats, tau0)
             found = int(metrics["n_beats"]) if metrics["oscillating"] else 0
             if found >= beats:
                 status, error = "ok", ""
@@ -226,6 +230,7 @@ def _loop_dataset(sp: list[float], mu: list[float], results: dict, attrs: dict):
     ds.t_reached.attrs.update(long_name="time of the point's last record", units="tau0")
     ds.t_start.attrs.update(long_name="time at which the point started", units="tau0")
     ds.file.attrs["long_name"] = "the point's run file in the loop's directory"
+    ds.frequency_hz.attrs.update(units="Hz", tau0=float(attrs["tau0"]))
     ds.drift.attrs.update(long_name="relative change of the amplitude between the two "
                           "halves of the beats analysed (sperm.analysis.amplitude_drift); "
                           f"beyond {DRIFT_WARN:g} the point has not settled", units="1")
@@ -237,7 +242,8 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
                transient: float = 8.0, max_time: float = 80.0,
                start: tuple[str | os.PathLike, float | None] | None = None,
                track: str | None = None, workers: int = 2, scheduler: str | None = None,
-               retries: int = 2, flush_every: int | None = None, progress: bool = True):
+               retries: int = 2, flush_every: int | None = None, progress: bool = True,
+               tau0: float = DEFAULT_TAU0, command: str | None = None):
     """Trace the loop of the beat against mu_a, up then down, at each Sp.
 
     Parameters
@@ -253,7 +259,7 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
     start : (run file, record time or None for the last) the first point of each
         up branch starts from, instead of rest; its Nf must be that of ``params``
     track : sperm.analyze's tracked point (None: its default)
-    workers, scheduler, retries, flush_every : as for sperm.sweep
+    workers, scheduler, retries, flush_every, tau0, command : as for sperm.sweep
 
     Returns
     -------
@@ -276,6 +282,7 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
                              f"point by point")
     base = Params.from_dict({"Sp": sp_values[0], "mu_a": mu_values[0], **fixed})
     checks.integer("beats", beats, 1, error=ParameterError)
+    tau0 = checks.positive("tau0", tau0, error=ParameterError)
     checks.number("transient", transient, 0.0, error=ParameterError)
     if not (isinstance(max_time, int | float) and math.isfinite(max_time)
             and max_time > transient):
@@ -292,7 +299,7 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
     directory = Path(out)
     directory.mkdir(parents=True, exist_ok=True)
     options = dict(beats=beats, transient=float(transient), max_time=float(max_time),
-                   track=track, flush_every=flush_every)
+                   track=track, flush_every=flush_every, tau0=tau0)
 
     with dask_client(workers, scheduler) as client:
         futures = {}
@@ -318,6 +325,7 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
         "title": "sperm hysteresis loop: beat metrics (sperm.analyze) walking mu_a up, then "
                  "down, each point continued from the final state of the one before",
         "beats": beats, "transient": float(transient), "max_time": float(max_time),
+        "tau0": tau0,
         "start": "rest" if first is None else f"{first['path']}:{first['time']:.17g}",
         "sperm_version": __version__,
         "date_created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -325,6 +333,8 @@ def hysteresis(Sp: Iterable[float] | float, mu_a: Iterable[float], *, out: str |
     }
     if track is not None:
         attrs["track"] = track
+    if command is not None:
+        attrs["command"] = command
     for key, value in base.to_dict().items():
         if key not in ("Sp", "mu_a", *RAMP_FIELDS):
             attrs[key] = value

@@ -25,7 +25,7 @@ from flowviz.runfile import checks
 from flowviz.runfile.contract import STATIC, TIME_SERIES, coordinates, run_attrs
 from flowviz.stokes.rules import CURVED_HEAD_RULE
 from sperm.io import RunState
-from sperm.params import Params
+from sperm.params import D_DEFAULT, Params
 from sperm.steppers import Stepper, StepSizeError, get_scheme
 from sperm.swimmer import Swimmer
 
@@ -133,6 +133,9 @@ class Simulation:
         state (self-consistent u^d, docs/model.md §8.3). Nf must be the origin's.
         The new file records the start (``continued_from`` attributes,
         docs/dataset.md).
+    attrs : dict, optional
+        Extra global attributes of a new run file (numbers, strings), e.g. the
+        ``command`` that made it (sperm run).
 
     Notes
     -----
@@ -151,6 +154,7 @@ class Simulation:
         progress: bool = True,
         resume: bool = False,
         initial: dict[str, Any] | None = None,
+        attrs: dict[str, Any] | None = None,
         _checkpoint: dict[str, Any] | None = None,
     ) -> None:
         if not isinstance(params, Params):
@@ -167,6 +171,7 @@ class Simulation:
         checkpoint = _checkpoint
         if isinstance(initial, RunState):
             checkpoint, works = self._continuation(initial)
+        self.start_attrs.update(attrs or {})
         sw = self.swimmer
         # the multirate lag carries the border sums too (§8.7), but not where a
         # checkpoint holds u^d alone (written before, or with lag_interval = 0): such a
@@ -422,24 +427,25 @@ class Simulation:
 
     # -- the run loop -----------------------------------------------------------------
     def _check(self, contact: bool | None = None) -> None:
-        """SimulationError if the state is not finite, the motor fractions left their
-        bounds, or (every CONTACT_EVERY steps, or if ``contact``) the flagellum entered
-        the head."""
+        """SimulationError if the state is not finite, both motor populations let go at a
+        point (:meth:`_released`), the motor fractions left their bounds, or (every
+        CONTACT_EVERY steps, or if ``contact``) the flagellum entered the head."""
         nf = self.params.Nf
-        bad = None
+        bad = advice = None
         if contact is None:
             contact = self.step_count % CONTACT_EVERY == 0
         finite, n_min, n_max = _state_summary(self.stepper.y, self.stepper.lag, nf, 3 * nf)
         if not finite:
             bad = "the state is not finite"
-        else:
-            if n_min < -BOUND or n_max > 1.0 + BOUND:
-                bad = f"bound motor fractions left [{-BOUND}, {1 + BOUND}] (min {n_min:.3g}, " \
-                      f"max {n_max:.3g})"
-            elif contact:
-                bad = self._contact()
+        elif (bad := self._released()) is not None:
+            advice = self._regularise()
+        elif n_min < -BOUND or n_max > 1.0 + BOUND:
+            bad = f"bound motor fractions left [{-BOUND}, {1 + BOUND}] (min {n_min:.3g}, " \
+                  f"max {n_max:.3g})"
+        elif contact:
+            bad = self._contact()
         if bad is not None:
-            raise SimulationError(self._blowup_message(bad))
+            raise SimulationError(self._blowup_message(bad, advice))
 
     def _contact(self) -> str | None:
         """What is wrong if the flagellum is inside the head at the newest state, else None."""
@@ -453,13 +459,44 @@ class Simulation:
         return (f"the flagellum entered the head ({inside.size} nodes, s = {s.min():.3g}.."
                 f"{s.max():.3g}); the model has no contact forces")
 
-    def _blowup_message(self, what: str) -> str:
+    def _released(self) -> str | None:
+        """What is wrong if both motor populations have let go at a point of the newest
+        state (ntilde = n_plus + n_minus <= 0), else None.
+
+        The moment balance's sliding friction mu_a zeta ntilde (paper Eqs. (14)-(15),
+        docs/model.md §8.5) then vanishes there: the sliding rate is unbounded, a
+        singular event of the equations that a smaller step only approaches (the exact
+        kinetics, Eq. (16), keep n_pm > 0). Only for an active filament (mu_a > 0).
+        """
+        nf = self.params.Nf
+        y = self.stepper.y
+        ntilde = y[nf : 2 * nf] + y[2 * nf : 3 * nf]
+        i = int(np.argmin(ntilde))
+        if ntilde[i] > 0.0 or self.params.mu_a_at(self.time) == 0.0:
+            return None
+        return (f"both motor populations let go at s = {self.swimmer.s[i]:.3g} (n+ + n- = "
+                f"{ntilde[i]:.2g} <= 0): the sliding friction mu_a zeta (n+ + n-) of the "
+                f"moment balance vanishes there and the sliding rate is unbounded")
+
+    def _regularise(self) -> str:
+        """The advice for a singular event of the motor kinetics (:meth:`_released`)."""
+        if self.params.D == 0.0:
+            return ("With D = 0 this is a singularity of the model that no time step "
+                    "resolves (docs/model.md §8.5); motor diffusion D > 0 regularises it "
+                    f"(the default D = {D_DEFAULT:g}).")
+        return (f"A larger D (now {self.params.D:g}) or a finer grid smooths the motor "
+                f"fronts (docs/model.md §8.5).")
+
+    def _blowup_message(self, what: str, advice: str | None = None) -> str:
         saved = self._last_saved
         kept = "nothing was saved" if saved is None else f"records up to t = {saved:g} are kept"
-        return (
-            f"blow-up at step {self.step_count} (t = {self.time:g}): {what}; {kept}. "
-            f"Try a smaller dt (now {self.params.dt:g}) or a finer grid."
-        )
+        if advice is None:
+            advice = f"Try a smaller dt (now {self.params.dt:g}) or a finer grid."
+            if self.params.D == 0.0:
+                advice += (" With D = 0 the motor fronts can also steepen into a singularity "
+                           "that no step resolves (docs/model.md §8.5): D > 0 regularises "
+                           "them.")
+        return f"blow-up at step {self.step_count} (t = {self.time:g}): {what}; {kept}. {advice}"
 
     def _save(self) -> None:
         record = self.record()

@@ -24,6 +24,7 @@ import numpy as np
 
 from flowviz.runfile import checks
 from flowviz.runfile.contract import CONVENTIONS, RunFileError
+from sperm.analysis.metrics import DEFAULT_TAU0
 from sperm.io import open_run, param_changes, read_checkpoint, run_progress
 from sperm.params import ParameterError, Params
 
@@ -118,8 +119,9 @@ def run_file_name(Sp: float, mu_a: float) -> str:
 
 
 def run_point(fields: Mapping[str, Any], path: str, t_end: float,
-              flush_every: int | None = None) -> dict[str, Any]:
-    """One sweep point, as a dask task: run (or resume) it, then analyse it.
+              flush_every: int | None = None, tau0: float = DEFAULT_TAU0) -> dict[str, Any]:
+    """One sweep point, as a dask task: run (or resume) it, then analyse it (the
+    frequencies in Hz at ``tau0``, seconds).
 
     Returns {"status": "ok" | "failed", "error": message or "", "action": what
     run_to did, "t_reached": time of the last record, **sperm.analyze metrics}.
@@ -138,7 +140,7 @@ def run_point(fields: Mapping[str, Any], path: str, t_end: float,
             with open_run(path) as ds:
                 out["t_reached"] = float(ds.time.values[-1]) if ds.sizes["time"] else math.nan
                 if out["status"] == "ok":
-                    out.update(analyze(ds))
+                    out.update(analyze(ds, tau0=tau0))
         except RUN_ERRORS as err:
             if out["status"] == "ok":
                 out.update(status="failed", error=f"{type(err).__name__}: {err}")
@@ -240,13 +242,15 @@ def _summary(sp: list[float], mu_a: list[float], results: dict[tuple[float, floa
     ds.mu_a.attrs.update(long_name="activity mu_a", units="1")
     if "status" in ds:
         ds.status.attrs["long_name"] = "ok: run to t_end and analysed; failed: see error"
+    for name in [name for name in ds.data_vars if name.endswith("_hz")]:
+        ds[name].attrs.update(units="Hz", tau0=float(attrs["tau0"]))
     return ds
 
 
 def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: float,
           out: str | os.PathLike, params: Mapping[str, Any] | None = None, workers: int = 2,
           scheduler: str | None = None, retries: int = 2, flush_every: int | None = None,
-          progress: bool = True):
+          progress: bool = True, tau0: float = DEFAULT_TAU0, command: str | None = None):
     """Run every (Sp, mu_a) combination to ``t_end`` on dask; returns the summary Dataset.
 
     Parameters
@@ -271,6 +275,12 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
         Records between flushes of each run file (Simulation's default).
     progress : bool, optional
         A progress bar over the runs.
+    tau0 : float, optional
+        Motor correlation time in seconds, > 0, of the frequencies in Hz (sperm.analyze):
+        the ``tau0`` attribute of every ``*_hz`` variable and of the summary.
+    command : str or None, optional
+        The command that remakes the summary (sperm.cli.run.command_line), stored as
+        its ``command`` attribute.
 
     Returns
     -------
@@ -285,6 +295,7 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
 
     sp_values, mu_values = _values("Sp", Sp), _values("mu_a", mu_a)
     t_end = _check_t_end(t_end)
+    tau0 = checks.positive("tau0", tau0, error=ParameterError)
     fixed = dict(params or {})
     clash = sorted({"Sp", "mu_a"} & set(fixed))
     if clash:
@@ -300,7 +311,7 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
         for s, m in points:
             path = str((directory / run_file_name(s, m)).resolve())
             fut = client.submit(run_point, {**fixed, "Sp": s, "mu_a": m}, path, t_end,
-                                flush_every, retries=retries, pure=False,
+                                flush_every, tau0, retries=retries, pure=False,
                                 key=f"sperm-run-{run_file_name(s, m)}-{os.getpid()}")
             futures[fut] = (s, m)
         results = gather(futures, lambda point, error: {
@@ -310,10 +321,13 @@ def sweep(Sp: Iterable[float] | float, mu_a: Iterable[float] | float, *, t_end: 
     attrs = {
         "title": "sperm (Sp, mu_a) sweep: beat metrics of each run (sperm.analyze)",
         "t_end": t_end,
+        "tau0": tau0,
         "sperm_version": __version__,
         "date_created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "Conventions": CONVENTIONS,
     }
+    if command is not None:
+        attrs["command"] = command
     for key, value in Params.from_dict({"Sp": 1.0, "mu_a": 1.0, **fixed}).to_dict().items():
         if key not in ("Sp", "mu_a"):
             attrs[key] = value

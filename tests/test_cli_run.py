@@ -119,3 +119,60 @@ def test_help_shows_the_params_defaults(capsys):
                           ("--nh", str(p.Nh))):
         after = text[text.index(f"{option} {option.lstrip('-').upper().replace('-', '_')} "):]
         assert f"(default {value})" in after[:400], (option, after[:400])
+
+
+def parse_command(command: str):
+    """The program and the parsed arguments of a stored ``sperm ...`` command."""
+    import argparse
+    import importlib
+    import shlex
+
+    words = shlex.split(command)
+    assert words[0] == "sperm", command
+    parser = argparse.ArgumentParser(prog="sperm")
+    importlib.import_module(f"sperm.cli.{words[1]}").add_parser(parser.add_subparsers())
+    return words, parser.parse_args(words[1:])
+
+
+def explicit_flags(words) -> set[str]:
+    """The sperm.Params options a command does not give (it relies on their defaults)."""
+    from sperm.cli.run import CHOICE_OPTIONS, PARAM_OPTIONS
+
+    flags = {flag for flag, *_ in PARAM_OPTIONS + CHOICE_OPTIONS} | {"--head-semi-axes"}
+    return flags - set(words) - {"--mu-a-end"}  # the ramp's end: None unless a ramp is set
+
+
+def test_the_run_file_records_the_command_that_remakes_it(tmp_path, capsys):
+    """The ``command`` attribute lists every parameter explicitly (the values of the run,
+    not the defaults of the day); run again with only -o changed, it remakes the file's
+    records bit for bit."""
+    from sperm.cli.run import params_fields
+
+    path = tmp_path / "run.nc"
+    status, _, err = run_cli(capsys, "run", "--Sp", "3.5", "--mu-a", "4000", "--t-end", "0.2",
+                             "-o", path, *SMALL, "--zeta", "0.35", "--no-progress")
+    assert status == 0, err
+    with io.open_run(path) as ds:
+        command = ds.attrs["command"]
+        stored = sperm.Params.from_attrs(ds.attrs)
+    words, args = parse_command(command)
+    assert explicit_flags(words) == set(), command
+    assert sperm.Params.from_dict({**params_fields(args), "Sp": float(args.Sp),
+                                   "mu_a": float(args.mu_a)}) == stored
+    assert float(args.t_end) == 0.2
+    assert args.output == str(path)
+    again = tmp_path / "again.nc"
+    words[words.index("-o") + 1] = str(again)
+    status, _, err = run_cli(capsys, *words[1:], "--no-progress")
+    assert status == 0, err
+    with io.open_run(path) as a, io.open_run(again) as b:
+        for v in TIME_SERIES:
+            np.testing.assert_array_equal(a[v.name].values, b[v.name].values, err_msg=v.name)
+
+
+@pytest.mark.parametrize("value", [0.1 + 0.2, 1e-3, 2.5e-3, 14000.0, 61, 4.8313, 1 / 3, 1e20])
+def test_a_command_value_parses_back_exactly(value):
+    from sperm.cli._args import parse_float
+    from sperm.cli.run import option_value
+
+    assert parse_float(option_value(value), "--x") == value

@@ -65,6 +65,13 @@ def test_loop_chain_files_table_and_resume_after_interruption(tmp_path, capsys):
         assert name in ds, name
     assert ds.attrs["beats"] == 1
     assert ds.attrs["Nf"] == 21
+    assert ds.frequency_hz.attrs["units"] == "Hz"
+    assert ds.frequency_hz.attrs["tau0"] == ds.attrs["tau0"] == 0.04
+    assert ds.attrs["command"].startswith("sperm hysteresis --Sp 3,4 --mu-a 5000,6000,7000 "
+                                          "--beats 1 --transient 0.1 --max-time 0.3 "
+                                          "--tau0 0.04 --out ")
+    assert "--mu-a-rate" not in ds.attrs["command"]
+    assert "--scheme sbdf3" in ds.attrs["command"]
     names = sorted(point_file_name(s, b, m) for s in (3.0, 4.0) for b, m in WALK)
     assert sorted(p.name for p in out.iterdir()) == sorted([*names, LOOP_NAME])
 

@@ -372,3 +372,46 @@ def test_flagellum_entering_the_head_stops_the_run_with_a_diagnosis():
     with pytest.raises(SimulationError, match=r"entered the head \(\d+ nodes, s = 0\.[89].*"
                                               r"no contact forces; nothing was saved"):
         sim._check(contact=True)
+
+
+def test_both_motor_populations_letting_go_stops_the_run_with_its_cause():
+    """The release guard on a constructed state. Where n+ + n- <= 0 the moment balance's
+    sliding friction mu_a zeta (n+ + n-) (paper Eqs. (14)-(15)) vanishes and the sliding
+    rate is unbounded: the run stops with a SimulationError naming the point, and with
+    D = 0 the advice is motor diffusion, not a smaller step. A sum just above zero (both
+    populations nearly detached, a legal state) passes."""
+    p = Params(Sp=4.8313, mu_a=14000.0, base="clamped", zeta=0.3, D=0.0, epsilon=0.004,
+               Nf=21, save_every=1)
+    s = np.linspace(0.0, 1.0, p.Nf)
+
+    def start(n_at_half):
+        n_plus = np.full(p.Nf, p.n0)
+        n_minus = np.full(p.Nf, p.n0)
+        n_plus[10], n_minus[10] = n_at_half
+        return {"phi": 0.1 * s, "n_plus": n_plus, "n_minus": n_minus, "x0": np.zeros(3)}
+
+    Simulation(p, initial=start((1e-6, 0.0)), progress=False)._check()
+    with pytest.raises(SimulationError, match=r"let go at s = 0\.5 \(n\+ \+ n- = -1e-06 <= 0\)"
+                                              r".*nothing was saved\. With D = 0 .*D > 0"):
+        Simulation(p, initial=start((1e-6, -2e-6)), progress=False)._check()
+    with pytest.raises(SimulationError, match=r"let go at s = 0\.5 .*A larger D \(now 0\.001\)"):
+        Simulation(p.replace(D=1e-3), initial=start((0.0, 0.0)), progress=False)._check()
+
+
+def test_the_d0_singularity_of_the_2019_filament_is_named_and_d_regularises_it():
+    """Sp_2019 = 9, mu_a = 14000 of Chakrabarti & Saintillan (2019) with D = 0 (the
+    2019 parameters, docs/model.md §15.7): the converged run reaches a singular event at
+    t ~ 17-18 (docs/notes/2026-12-24-clamped-2019-regimes.md §2); at SBDF2 the step
+    that crosses it leaves n+ + n- < 0 at a point near the base, and the run stops
+    there naming the cause instead of the step size. (Whether a given step sequence
+    lands in the event or steps over it depends on the steps: the default SBDF3 steps,
+    or these with records every 1 tau0, pass it, the note's table.) The package's
+    D = 3.33e-3 passes the same time."""
+    p = Params(Sp=4.8313, mu_a=14000.0, base="clamped", zeta=0.3, D=0.0, epsilon=0.004,
+               Nf=61, scheme="sbdf2")
+    sim = Simulation(p, progress=False)
+    with pytest.raises(SimulationError, match=r"both motor populations let go at s = .* "
+                                              r"With D = 0 this is a singularity"):
+        sim.run(18.5)
+    assert 17.5 < sim.time < 18.5, sim.time
+    assert Simulation(p.replace(D=3.33e-3), progress=False).run(18.5).time.values[-1] == 18.5

@@ -30,11 +30,17 @@ def test_sweep_summary_failures_and_restart(tmp_path, capsys):
     status = main(["sweep", "--Sp", "3,4", "--mu-a=-1,5820", "--t-end", "0.1",
                    "--out", str(out), "--nf", "21", "--nh", "80", "--dt", "2e-3",
                    "--save-every", "5", "--perturbation", "0.05", "--workers", "2",
-                   "--no-progress"])
+                   "--tau0", "0.05", "--no-progress"])
     printed = capsys.readouterr().out
     assert status == 0
     assert "4 runs, 2 ok, 2 failed" in printed
     ds = xr.open_dataset(out / SUMMARY_NAME).load()
+    for name in ("frequency_hz", "dominant_frequency_hz"):
+        assert ds[name].attrs["units"] == "Hz", name
+        assert ds[name].attrs["tau0"] == 0.05, name
+    assert ds.attrs["tau0"] == 0.05
+    assert ds.attrs["command"].startswith("sperm sweep --Sp 3,4 --mu-a=-1,5820 --t-end 0.1 "
+                                          "--tau0 0.05 --out ")
     assert ds.frequency.dims == ("Sp", "mu_a")
     np.testing.assert_array_equal(ds.Sp.values, [3.0, 4.0])
     np.testing.assert_array_equal(ds.mu_a.values, [-1.0, 5820.0])
@@ -51,7 +57,7 @@ def test_sweep_summary_failures_and_restart(tmp_path, capsys):
         with io.open_run(path) as run:
             for v in TIME_SERIES:
                 np.testing.assert_array_equal(run[v.name].values, alone[v.name].values)
-            metrics = sperm.analyze(run)
+            metrics = sperm.analyze(run, tau0=0.05)
         for key, value in metrics.items():
             stored = ds[key].values[i, 1]
             if isinstance(value, float) and math.isnan(value):
@@ -118,3 +124,30 @@ def test_a_killed_worker_costs_only_a_retry(tmp_path):
         with io.open_run(out / run_file_name(sp, mu)) as run:
             for v in TIME_SERIES:
                 np.testing.assert_array_equal(run[v.name].values, alone[v.name].values)
+
+
+def test_the_frequency_in_hz_carries_its_tau0(beating_tethered_run, tmp_path):
+    """A sweep point's frequency_hz is frequency / tau0 at the tau0 it was given (the
+    2019 article's 50 ms, the 2023 article's 40 ms), and records that tau0."""
+    import shutil
+
+    from sperm.sweeps import _summary, run_point
+
+    path = tmp_path / "point.nc"
+    shutil.copy(beating_tethered_run, path)
+    params, _ = io.read_checkpoint(path)
+    t_end = float(io.run_progress(path)[1])
+    got = {tau0: run_point(params.to_dict(), str(path), t_end, tau0=tau0)
+           for tau0 in (0.04, 0.05)}
+    assert all(g["action"] == "complete" and g["oscillating"] for g in got.values())
+    assert got[0.04]["frequency"] == got[0.05]["frequency"] > 0
+    for tau0, g in got.items():
+        assert g["tau0"] == tau0
+        assert g["frequency_hz"] == pytest.approx(g["frequency"] / tau0, rel=1e-15)
+        assert g["dominant_frequency_hz"] == pytest.approx(g["dominant_frequency"] / tau0,
+                                                           rel=1e-15)
+    assert got[0.04]["frequency_hz"] / got[0.05]["frequency_hz"] == pytest.approx(1.25)
+    ds = _summary([params.Sp], [params.mu_a], {(params.Sp, params.mu_a): got[0.05]},
+                  {"tau0": 0.05})
+    assert ds.frequency_hz.attrs == {"units": "Hz", "tau0": 0.05}
+    assert ds.frequency_hz.item() == got[0.05]["frequency_hz"]

@@ -2,12 +2,14 @@
 
     sperm hysteresis --Sp 4 --mu-a 6000:16000:1000 --beats 6 --out DIR [--json]
                      [--transient 8] [--max-time 80] [--from FILE[:TIME]] [--track P]
+                     [--tau0 0.04]
                      [--workers 2 | --scheduler tcp://host:8786] [--retries 2]
                      [any option of sperm run but --Sp, --mu-a, -o and the ramp]
 
 Each point continues from the final state of the one before (sperm.hysteresis);
 DIR keeps every point's run file (Sp4_up_mu_a_06000.nc, ...) and DIR/loop.nc,
-the metrics over (branch, mu_a) (and Sp if several). With --from the first point
+the metrics over (branch, mu_a) (and Sp if several; frequency_hz at --tau0), whose
+``command`` attribute is this command with every parameter explicit. With --from the first point
 starts from that record, whose parameters are then the defaults. Run the same
 command again to finish an interrupted loop: finished points are kept, a partly
 written one is resumed.
@@ -25,16 +27,21 @@ from sperm.cli.run import (
     add_cluster_options,
     add_param_options,
     add_run_options,
+    add_tau0_option,
     cluster_options,
+    command_line,
     flush_every,
+    option_list,
+    option_value,
     params_fields,
     parse_count,
+    tau0_of,
 )
 
 #: the columns of the loop table (--json and the printed table)
 COLUMNS = ("Sp", "branch", "mu_a", "status", "amplitude", "concavity", "mode", "frequency",
-           "speed", "head_rotation", "wave_number", "pca_variance", "n_beats", "drift",
-           "t_reached", "error")
+           "frequency_hz", "speed", "head_rotation", "wave_number", "pca_variance", "n_beats",
+           "drift", "t_reached", "error")
 
 
 def add_parser(subparsers) -> None:
@@ -59,6 +66,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--track", default=None,
                    help="the point whose path is analysed (sperm analyze --track)")
     p.add_argument("--json", action="store_true", help="print the loop table as JSON")
+    add_tau0_option(p)
     add_cluster_options(p)
     add_param_options(p)
     add_run_options(p)
@@ -145,17 +153,32 @@ def run(args: argparse.Namespace) -> int:
 
 def _loop(args: argparse.Namespace, fields: dict, start):
     """sperm.hysteresis.hysteresis with the command line's options."""
-    from sperm.hysteresis import hysteresis
+    from sperm.hysteresis import RAMP_FIELDS, hysteresis
+    from sperm.params import Params
 
+    sp, mu_a = parse_list(args.Sp, "--Sp"), parse_list(args.mu_a, "--mu-a")
+    beats = parse_count(args.beats, "--beats", 1)
+    transient = parse_float(args.transient, "--transient")
+    max_time = parse_float(args.max_time, "--max-time")
+    tau0 = tau0_of(args)
+    origin = None if start is None else start[0] if start[1] is None else \
+        f"{start[0]}:{option_value(start[1])}"
+    command = command_line("hysteresis", [
+        ("--Sp", option_list(sp)), ("--mu-a", option_list(mu_a)), ("--beats", beats),
+        ("--transient", transient), ("--max-time", max_time), ("--from", origin),
+        ("--track", args.track), ("--tau0", tau0), ("--out", args.out)],
+        Params.from_dict({**fields, "Sp": 1.0, "mu_a": 1.0}), skip=RAMP_FIELDS)
     return hysteresis(
-        parse_list(args.Sp, "--Sp"),
-        parse_list(args.mu_a, "--mu-a"),
+        sp,
+        mu_a,
         out=args.out,
         params=fields,
-        beats=parse_count(args.beats, "--beats", 1),
-        transient=parse_float(args.transient, "--transient"),
-        max_time=parse_float(args.max_time, "--max-time"),
+        beats=beats,
+        transient=transient,
+        max_time=max_time,
         start=start,
+        tau0=tau0,
+        command=command,
         track=args.track,
         **cluster_options(args),
         flush_every=flush_every(args),

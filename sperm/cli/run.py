@@ -32,11 +32,12 @@ import shlex
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from sperm.cli._args import parse_float, parse_origin
-from sperm.params import Params
+from sperm.params import ParameterError, Params
 
 #: (flag, Params field, help) of the options shared by ``run`` and ``sweep``
 PARAM_OPTIONS = (
@@ -124,6 +125,48 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="no progress bar")
 
 
+def option_value(value: Any) -> str:
+    """A number or name as a command-line value that parses back to exactly ``value``:
+    the shortest form (``0.004``, ``61``, ``sbdf3``), 17 digits only where needed."""
+    if isinstance(value, bool | str):
+        return str(value)
+    if isinstance(value, int) or (float(value).is_integer() and abs(value) < 1e15):
+        return str(int(value))
+    short = f"{value:g}"
+    return short if float(short) == value else repr(float(value))
+
+
+def option_list(values: Sequence[float]) -> str:
+    """Numbers as an explicit ``a,b,c`` list (:func:`option_value` each)."""
+    return ",".join(map(option_value, values))
+
+
+def command_line(program: str, options: Sequence[tuple[str, Any]], params: Params | None,
+                 *, skip: Sequence[str] = ()) -> str:
+    """The command that remakes a file: ``sperm <program>``, the command's own
+    ``options`` ((flag, value), None values left out), then every sperm.Params field but
+    Sp, mu_a and ``skip`` as its option (PARAM_OPTIONS, CHOICE_OPTIONS,
+    --head-semi-axes), explicit, so that a change of the defaults cannot change what the
+    command makes. Stored as the ``command`` attribute of run files, sweep summaries and
+    hysteresis loops (docs/dataset.md)."""
+    words = ["sperm", program]
+
+    def add(flag: str, value: str) -> None:  # "--mu-a=-1,5820": a value argparse takes
+        words.extend([f"{flag}={value}"] if value.startswith("-") else [flag, value])
+
+    for flag, value in options:
+        if value is not None:
+            add(flag, value if isinstance(value, str) else option_value(value))
+    if params is not None:
+        fields = params.to_dict()
+        for flag, field, _ in PARAM_OPTIONS + CHOICE_OPTIONS:
+            if field not in skip and fields.get(field) is not None:
+                add(flag, option_value(fields[field]))
+        if "head_semi_axes" not in skip:
+            add("--head-semi-axes", option_list(params.head_semi_axes))
+    return shlex.join(words)
+
+
 def params_fields(args: argparse.Namespace) -> dict[str, Any]:
     """The Params fields given by ``--config`` and the options (options win)."""
     from sperm.cli._args import parse_list
@@ -168,6 +211,22 @@ def cluster_options(args: argparse.Namespace) -> dict:
 def flush_every(args: argparse.Namespace) -> int | None:
     """--flush-every as an int >= 1 (None: the Simulation's default)."""
     return None if args.flush_every is None else parse_count(args.flush_every, "--flush-every", 1)
+
+
+def add_tau0_option(p: argparse.ArgumentParser) -> None:
+    """--tau0: the motor correlation time of the frequencies in Hz (sperm.analyze)."""
+    from sperm.analysis.metrics import DEFAULT_TAU0
+
+    p.add_argument("--tau0", default=str(DEFAULT_TAU0),
+                   help=f"motor correlation time tau0 in seconds, > 0, of the frequencies in "
+                   f"Hz (default {DEFAULT_TAU0}, the article's; the 2019 article: 0.05)")
+
+
+def tau0_of(args: argparse.Namespace) -> float:
+    tau0 = parse_float(args.tau0, "--tau0")
+    if tau0 <= 0:
+        raise ParameterError(f"--tau0 = {args.tau0} must be > 0 (seconds)")
+    return tau0
 
 
 def t_end_of(args: argparse.Namespace) -> float:
@@ -277,6 +336,10 @@ def run(args: argparse.Namespace) -> int:
     from sperm.simulation import Simulation
 
     kw = {} if every is None else {"flush_every": every}
+    origin = None if state is None else f"{state.path}:{option_value(state.time)}"
+    command = command_line("run", [("--from", origin), ("--Sp", params.Sp),
+                                   ("--mu-a", params.mu_a), ("--t-end", t_end),
+                                   ("-o", str(path))], params)
     sim = Simulation(params, output=path, overwrite=args.overwrite, progress=args.progress,
-                     initial=state, **kw)
+                     initial=state, attrs={"command": command}, **kw)
     return run_guarded("run", path, t_end, lambda stop: sim.run(t_end, stop).close())

@@ -1,11 +1,12 @@
 """``sperm sweep``: every (Sp, mu_a) combination as its own run, on dask (docs/model.md §12.4).
 
-    sperm sweep --Sp 2,4,6,8 --mu-a 2000:14000:2000 --t-end 40 --out DIR
+    sperm sweep --Sp 2,4,6,8 --mu-a 2000:14000:2000 --t-end 40 --out DIR [--tau0 0.04]
                 [--workers 2 | --scheduler tcp://host:8786] [--retries 2]
                 [any option of sperm run but --Sp, --mu-a, -o]
 
 Writes DIR/<Sp..._mu_a...>.nc per run and DIR/summary.nc (sperm.analyze metrics
-over (Sp, mu_a), with status and error per run). Run it again to finish an
+over (Sp, mu_a), with status and error per run, the frequencies in Hz at --tau0;
+its ``command`` attribute is this command with every parameter explicit). Run it again to finish an
 interrupted sweep: complete runs are skipped, partial ones resumed.
 """
 
@@ -18,10 +19,14 @@ from sperm.cli.run import (
     add_cluster_options,
     add_param_options,
     add_run_options,
+    add_tau0_option,
     cluster_options,
+    command_line,
     flush_every,
+    option_list,
     params_fields,
     t_end_of,
+    tau0_of,
 )
 
 
@@ -37,6 +42,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--mu-a", dest="mu_a", required=True, help="activities, e.g. 2000:14000:2000")
     p.add_argument("--t-end", dest="t_end", required=True, help="end time of each run (tau0)")
     p.add_argument("--out", required=True, help="directory of the run files and summary.nc")
+    add_tau0_option(p)
     add_cluster_options(p)
     add_param_options(p)
     add_run_options(p)
@@ -44,17 +50,26 @@ def add_parser(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sperm.params import Params
     from sperm.sweeps import SUMMARY_NAME, sweep
 
+    sp, mu_a = parse_list(args.Sp, "--Sp"), parse_list(args.mu_a, "--mu-a")
+    t_end, tau0, fields = t_end_of(args), tau0_of(args), params_fields(args)
+    command = command_line("sweep", [
+        ("--Sp", option_list(sp)), ("--mu-a", option_list(mu_a)),
+        ("--t-end", t_end), ("--tau0", tau0), ("--out", args.out)],
+        Params.from_dict({**fields, "Sp": 1.0, "mu_a": 1.0}))
     ds = sweep(
-        parse_list(args.Sp, "--Sp"),
-        parse_list(args.mu_a, "--mu-a"),
-        t_end=t_end_of(args),
+        sp,
+        mu_a,
+        t_end=t_end,
         out=args.out,
-        params=params_fields(args),
+        params=fields,
         **cluster_options(args),
         flush_every=flush_every(args),
         progress=args.progress,
+        tau0=tau0,
+        command=command,
     )
     status = ds.status.values.ravel()
     failed = int((status == "failed").sum())
