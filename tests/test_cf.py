@@ -116,7 +116,7 @@ def test_loop_table_follows_cf(tmp_path):
                              "file": f"{b}_{m:g}.nc"}
                for b in ("up", "down") for m in mu}
     attrs = {"title": "loop", "history": sperm.io.history_line("written"),
-             "Conventions": "CF-1.10"}
+             "Conventions": "CF-1.10", "tau0": 0.04}
     write_atomic(_loop_dataset([4.0], mu, results, attrs), tmp_path / "loop.nc")
     assert_cf(tmp_path / "loop.nc")
     with xr.open_dataset(tmp_path / "loop.nc") as ds:
