@@ -18,8 +18,9 @@ matplotlib Figure:
   body frame, with their beat means;
 
 and ``plot_flow(ds, kind=...)`` choosing one of them by name. The swimmer
-(flagellum centreline and the outline of the head mesh, from
-flowviz.sources.instant) is drawn on top of every map. Lengths are in units of
+(flagellum centreline and the outline of the head, from flowviz.sources.instant)
+is drawn on top of every map; maps are Gouraud-shaded and masked by the head's
+outline, not by grid cells. Lengths are in units of
 L, velocities in L/tau0 and vorticity in 1/tau0 (docs/model.md §1).
 
 matplotlib is imported inside the functions, so that importing this module
@@ -45,7 +46,9 @@ from flowviz.grids import (
     swimmer_geometry,
 )
 from flowviz.runfile import checks
+from flowviz.runfile.contract import rotation_z
 from flowviz.runfile.reader import FLOW_VARIABLES, PERIOD_VARIABLES, open_run
+from flowviz.sources import head_semi_axes
 
 __all__ = [
     "KINDS",
@@ -64,6 +67,12 @@ KINDS = ("instantaneous", "vorticity", "mean", "decay", "multipoles")
 _AXIS = "xyz"
 #: default grid points per axis of the flow maps
 MAP_RESOLUTION = 120
+#: the snapshot maps' refinement: REFINE times finer within BAND_CELLS grid spacings of
+#: the flagellum (band_points)
+REFINE = 4
+BAND_CELLS = 2.5
+#: (polar angles, azimuths) of the spheroid's surface points whose hull is the head's outline
+SURFACE_SAMPLES = (97, 64)
 
 
 # -- geometry ----------------------------------------------------------------------
@@ -88,15 +97,122 @@ def head_outline(vertices: np.ndarray, plane: str = "xy") -> np.ndarray:
     return np.vstack([ring, ring[:1]])
 
 
+def _spheroid_points(semi_axes) -> np.ndarray:
+    """SURFACE_SAMPLES points (body frame) of the spheroid x^2/a1^2 + y^2/a2^2 + z^2/a3^2 = 1,
+    at equal steps of the polar angle about e_x and of the azimuth."""
+    polar = np.linspace(0.0, math.pi, SURFACE_SAMPLES[0])[:, None]
+    azimuth = np.linspace(0.0, 2 * math.pi, SURFACE_SAMPLES[1], endpoint=False)[None, :]
+    a1, a2, a3 = semi_axes
+    return np.stack([a1 * np.cos(polar) + 0 * azimuth, a2 * np.sin(polar) * np.cos(azimuth),
+                     a3 * np.sin(polar) * np.sin(azimuth)], axis=-1).reshape(-1, 3)
+
+
+def head_points(ds: xr.Dataset, index: int, frame: ComovingFrame | None = None) -> np.ndarray:
+    """Points on the head's surface at saved instant ``index`` whose convex hull in a plane
+    is the head's outline there: the spheroid's (``_spheroid_points``) for a run with curved
+    elements (the head is then the spheroid, flowviz.sources.head_semi_axes), else the mesh
+    vertices; lab positions, or coordinates of the co-moving ``frame``. (0, 3) without a head.
+    """
+    _, verts, _ = swimmer_geometry(ds, index, frame)
+    axes = head_semi_axes(ds.attrs)
+    if axes is None or verts.size == 0:
+        return verts
+    center = np.asarray(ds["head_center"].values[index], dtype=float)
+    rotation = rotation_z(float(ds["head_angle"].values[index]))
+    points = center + _spheroid_points(axes) @ rotation.T
+    if frame is not None:
+        points = frame.to_frame(points, float(ds["time"].values[index]))
+    return points
+
+
 def draw_swimmer(ax, ds: xr.Dataset, index: int, frame: ComovingFrame | None = None,
                  plane: str = "xy", color: str = "k") -> None:
     """Draw the flagellum centreline and the filled head outline of instant ``index`` on ax."""
     a, b, _ = PLANES[plane]
-    x, verts, _ = swimmer_geometry(ds, index, frame)
+    x, _, _ = swimmer_geometry(ds, index, frame)
     ax.plot(x[:, a], x[:, b], color=color, lw=2.0, solid_capstyle="round", zorder=4)
-    ring = head_outline(verts, plane)
+    ring = head_outline(head_points(ds, index, frame), plane)
     if ring.size:
         ax.fill(ring[:, 0], ring[:, 1], facecolor="0.85", edgecolor=color, lw=1.2, zorder=5)
+
+
+def head_rings(ds: xr.Dataset, indices, frame: ComovingFrame | None = None,
+               plane: str = "xy") -> list[np.ndarray]:
+    """The head outlines (``head_outline``) at the saved ``indices``: their union is the
+    region the head covers over those instants (empty for a run without a head)."""
+    rings = []
+    for k in indices:
+        ring = head_outline(head_points(ds, int(k), frame), plane)
+        if ring.size:
+            rings.append(ring)
+    return rings
+
+
+def shown_points(first, second, rings) -> np.ndarray:
+    """(n2, n1) boolean over a map's grid: True at the points outside every outline of
+    ``rings`` (matplotlib.path.Path.contains_points), the points a map shows."""
+    from matplotlib.path import Path
+
+    g1, g2 = np.meshgrid(first, second)
+    points = np.column_stack([g1.ravel(), g2.ravel()])
+    covered = np.zeros(points.shape[0], dtype=bool)
+    for ring in rings:
+        covered |= Path(ring).contains_points(points)
+    return ~covered.reshape(g1.shape)
+
+
+def fill_hidden(values: np.ndarray, shown: np.ndarray) -> np.ndarray:
+    """``values`` (n2, n1) with the entries that are not shown (or not finite) replaced by
+    the discrete harmonic extension of the shown ones.
+
+    The hidden entries solve the five-point Laplace equation with the shown values as
+    boundary data (scipy.sparse.linalg.spsolve), so that smooth (Gouraud) shading of a
+    cell on a mask's edge blends the field into a continuation of itself rather than a
+    hole; the mask is drawn over the hidden region. Zeros where no shown value is
+    connected (a map with nothing shown).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    v = np.asarray(values, dtype=float)
+    known = np.asarray(shown, dtype=bool) & np.isfinite(v)
+    out = np.where(known, v, 0.0)
+    if known.all() or not known.any():
+        return out
+    hidden = np.argwhere(~known)
+    number = np.full(v.shape, -1)
+    number[~known] = np.arange(hidden.shape[0])
+    own = np.arange(hidden.shape[0])
+    rows, cols, data = [], [], []
+    rhs = np.zeros(hidden.shape[0])
+    for step in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        j, k = (hidden + step).T
+        inside = (j >= 0) & (j < v.shape[0]) & (k >= 0) & (k < v.shape[1])
+        i, j, k = own[inside], j[inside], k[inside]
+        rows += [i]
+        cols += [i]
+        data += [np.ones(i.size)]
+        edge = known[j, k]
+        np.add.at(rhs, i[edge], v[j[edge], k[edge]])
+        rows += [i[~edge]]
+        cols += [number[j[~edge], k[~edge]]]
+        data += [-np.ones(int((~edge).sum()))]
+    matrix = coo_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+                        shape=(rhs.size, rhs.size)).tocsc()
+    out[~known] = spsolve(matrix, rhs)
+    return out
+
+
+def draw_region(ax, rings, *, facecolor: str = "0.93", edgecolor: str = "0.45",
+                zorder: float = 3.6) -> None:
+    """Fill the union of the closed outlines ``rings`` with its boundary drawn: every
+    outline's edge first, then every face over the edges, so that only the edges on the
+    union's boundary stay visible (the region the head sweeps over a beat window)."""
+    for ring in rings:
+        ax.fill(ring[:, 0], ring[:, 1], facecolor="none", edgecolor=edgecolor, lw=1.6,
+                zorder=zorder)
+    for ring in rings:
+        ax.fill(ring[:, 0], ring[:, 1], facecolor=facecolor, edgecolor="none", zorder=zorder)
 
 
 # -- maps --------------------------------------------------------------------------
@@ -146,8 +262,57 @@ def _streamlines(ax, first, second, ua, ub, density: float) -> None:
                   arrowsize=0.7, broken_streamlines=True, zorder=3)
 
 
+def band_points(first, second, centreline: np.ndarray) -> np.ndarray:
+    """(M, 2) in-plane points of the map's grid refined REFINE times within BAND_CELLS grid
+    spacings of the flagellum's centreline (its in-plane coordinates (Nf, 2)), where |u|
+    and omega vary on the scale of the distance to the line forces; the points of the
+    coarse grid itself are left out."""
+    from scipy.spatial import cKDTree
+
+    h = max(first[1] - first[0], second[1] - second[0])
+    fine1 = np.linspace(first[0], first[-1], (first.size - 1) * REFINE + 1)
+    fine2 = np.linspace(second[0], second[-1], (second.size - 1) * REFINE + 1)
+    g1, g2 = np.meshgrid(fine1, fine2)
+    coarse = (np.arange(fine2.size)[:, None] % REFINE == 0) & (
+        np.arange(fine1.size)[None, :] % REFINE == 0)
+    # the centreline resampled at a tenth of the fine spacing, then the distance to it
+    step = np.linalg.norm(np.diff(centreline, axis=0), axis=1)
+    pieces = np.maximum(1, np.ceil(step / (h / REFINE / 10)).astype(int))
+    line = np.vstack([centreline[i] + np.linspace(0, 1, m, endpoint=False)[:, None]
+                      * (centreline[i + 1] - centreline[i]) for i, m in enumerate(pieces)]
+                     + [centreline[-1:]])
+    distance, _ = cKDTree(line).query(np.column_stack([g1.ravel(), g2.ravel()]))
+    near = (distance.reshape(g1.shape) <= BAND_CELLS * h) & ~coarse
+    return np.column_stack([g1[near], g2[near]])
+
+
+def _shade(ax, first, second, values, shown, band=None, band_values=None, **style):
+    """Gouraud-shaded map of ``values`` on the grid (first, second) and of ``band_values``
+    at the ``band`` points (band_points): the colour is interpolated linearly over the
+    Delaunay triangles of all the points (matplotlib tripcolor). Hidden grid points are
+    filled by ``fill_hidden``, hidden band points by bilinear interpolation of that
+    filled grid (both drawn over by the head or its region)."""
+    from matplotlib.tri import Triangulation
+    from scipy.interpolate import RegularGridInterpolator
+
+    filled = fill_hidden(values, shown)
+    g1, g2 = np.meshgrid(first, second)
+    x, y, c = g1.ravel(), g2.ravel(), filled.ravel()
+    if band is not None and band.shape[0]:
+        extra = np.asarray(band_values, dtype=float)
+        hidden = ~(shown_band := np.isfinite(extra))
+        if hidden.any():
+            smooth = RegularGridInterpolator((second, first), filled)
+            extra = np.where(shown_band, extra, smooth(band[:, ::-1]))
+        x, y = np.concatenate([x, band[:, 0]]), np.concatenate([y, band[:, 1]])
+        c = np.concatenate([c, extra])
+    return ax.tripcolor(Triangulation(x, y), c, shading="gouraud", zorder=1, **style)
+
+
 def _snapshot_field(ds, quantity, time, grid, frame, plane, resolution):
-    """(field over (y, x, component), saved index, ComovingFrame or None, plane) of one instant."""
+    """(field over (y, x, component), the field at the band_points of the flagellum
+    ((M, 2) points, (M, 3) values), saved index, ComovingFrame or None, plane) of one
+    instant."""
     from flowviz.fields import select_times, velocity, vorticity
 
     if time is not None and np.ndim(time) != 0:
@@ -159,9 +324,17 @@ def _snapshot_field(ds, quantity, time, grid, frame, plane, resolution):
     if grid is None:
         extent = snapshot_extent(ds, index, comoving, plane)
         grid = plane_grid(extent, resolution, plane=plane, frame=frame_name)
+    plane = grid.attrs["plane"]
     compute = velocity if quantity == "velocity" else vorticity
-    field = compute(ds, grid, time=float(ds["time"].values[index]), frame=comoving)
-    return field, index, comoving, grid.attrs["plane"]
+    t = float(ds["time"].values[index])
+    field = compute(ds, grid, time=t, frame=comoving)
+    a, b, c = PLANES[plane]
+    x, _, _ = swimmer_geometry(ds, index, comoving)
+    band = band_points(grid[_AXIS[a]].values, grid[_AXIS[b]].values, x[:, [a, b]])
+    points = np.full((band.shape[0], 3), float(grid[_AXIS[c]]))
+    points[:, a], points[:, b] = band[:, 0], band[:, 1]
+    values = compute(ds, points, time=t, frame=comoving or "lab").values
+    return field, (band, values), index, comoving, plane
 
 
 def plot_instantaneous(ds, time: float | None = None, *, grid: xr.Dataset | None = None,
@@ -180,18 +353,20 @@ def plot_instantaneous(ds, time: float | None = None, *, grid: xr.Dataset | None
     ax : matplotlib Axes to draw into (default: a new Figure)
 
     The colour bar is |u| in L/tau0, saturating at the ROBUST_PERCENTILE-th
-    percentile (|u| peaks on the flagellum).
+    percentile of the grid points shown (|u| peaks on the flagellum). The map is
+    Gouraud-shaded over the grid and the band_points near the flagellum (``_shade``);
+    the head is drawn over it by its outline (``head_points``), not by grid cells.
     """
     ds = open_run(ds)
-    field, index, fr, plane = _snapshot_field(ds, "velocity", time, grid, frame, plane,
-                                              resolution)
+    field, (band, band_u), index, fr, plane = _snapshot_field(ds, "velocity", time, grid,
+                                                              frame, plane, resolution)
     a, b, first, second = _grid_axes(field, plane)
     u = field.values
-    speed = np.sqrt(u[..., a] ** 2 + u[..., b] ** 2 + u[..., 3 - a - b] ** 2)
+    speed = np.linalg.norm(u, axis=-1)
+    shown = shown_points(first, second, head_rings(ds, [index], fr, plane))
     fig, ax = _new_axes(ax, _map_size(first, second))
-    vmax = robust_limit(speed)
-    mesh = ax.pcolormesh(first, second, np.ma.masked_invalid(speed), cmap=cmap, vmin=0.0,
-                         vmax=vmax, shading="auto", zorder=1)
+    mesh = _shade(ax, first, second, speed, shown, band, np.linalg.norm(band_u, axis=-1),
+                  cmap=cmap, vmin=0.0, vmax=robust_limit(speed[shown]))
     _streamlines(ax, first, second, u[..., a], u[..., b], density)
     draw_swimmer(ax, ds, index, fr, plane)
     fig.colorbar(mesh, ax=ax, label=r"$|\mathbf{u}|$ / (L/$\tau_0$)", extend="max")
@@ -211,15 +386,16 @@ def plot_vorticity(ds, time: float | None = None, *, grid: xr.Dataset | None = N
     Other arguments as ``plot_instantaneous``.
     """
     ds = open_run(ds)
-    field, index, fr, plane = _snapshot_field(ds, "vorticity", time, grid, frame, plane,
-                                              resolution)
+    field, (band, band_omega), index, fr, plane = _snapshot_field(
+        ds, "vorticity", time, grid, frame, plane, resolution)
     a, b, first, second = _grid_axes(field, plane)
     normal = 3 - a - b
     omega = field.values[..., normal]
-    m = robust_limit(omega, percentile)
+    shown = shown_points(first, second, head_rings(ds, [index], fr, plane))
+    m = robust_limit(omega[shown], percentile)
     fig, ax = _new_axes(ax, _map_size(first, second))
-    mesh = ax.pcolormesh(first, second, np.ma.masked_invalid(omega), cmap=cmap, vmin=-m,
-                         vmax=m, shading="auto", zorder=1)
+    mesh = _shade(ax, first, second, omega, shown, band, band_omega[:, normal], cmap=cmap,
+                  vmin=-m, vmax=m)
     draw_swimmer(ax, ds, index, fr, plane)
     fig.colorbar(mesh, ax=ax, label=rf"$\omega_{_AXIS[normal]}$ / (1/$\tau_0$)", extend="both")
     _finish_map(ax, plane, "body" if fr is not None else "lab", first, second,
@@ -256,12 +432,13 @@ def plot_mean(ds, *, grid: xr.Dataset | None = None, average: xr.DataArray | Non
     progress : a tqdm progress bar over the averaged instants
 
     The cell is drawn at the last instant of the window, with faint centrelines
-    at instants spread over one beat. The colour map saturates at the
-    ROBUST_PERCENTILE-th percentile of the normalised magnitude (the maximum
-    sits on the flagellum).
+    at instants spread over one beat. The region the head sweeps over the averaged
+    instants (the union of its outlines, ``head_rings``; the average is NaN where the
+    head passes) is drawn grey over the map; the colour is |<u>| / max |<u>|, the
+    maximum over the grid points outside that region (stated in the title), from 0 to 1.
     """
     from flowviz.average import time_average
-    from flowviz.grids import beat_window
+    from flowviz.grids import beat_window, window_weights
 
     ds = open_run(ds, need=FLOW_VARIABLES + PERIOD_VARIABLES)
     window = beat_window(ds, period=period, n_periods=n_periods, transient=transient)
@@ -278,11 +455,15 @@ def plot_mean(ds, *, grid: xr.Dataset | None = None, average: xr.DataArray | Non
     a, b, first, second = _grid_axes(average, plane)
     u = average.values
     speed = np.linalg.norm(u, axis=-1)
-    peak = float(np.nanmax(speed)) if np.isfinite(speed).any() else 1.0
+    t = np.asarray(ds["time"].values, dtype=float)
+    averaged = np.nonzero(window_weights(t, window.t_start, window.t_end) > 0)[0]
+    swept = head_rings(ds, averaged, comoving, plane)
+    shown = shown_points(first, second, swept) & np.isfinite(speed)
+    peak = float(speed[shown].max()) if shown.any() else 1.0
     fig, ax = _new_axes(ax, _map_size(first, second))
-    mesh = ax.pcolormesh(first, second, np.ma.masked_invalid(speed / peak), cmap=cmap,
-                         vmin=0.0, vmax=robust_limit(speed / peak), shading="auto", zorder=1)
+    mesh = _shade(ax, first, second, speed / peak, shown, cmap=cmap, vmin=0.0, vmax=1.0)
     _streamlines(ax, first, second, u[..., a], u[..., b], density)
+    draw_region(ax, swept)
     for k in beat[:-1]:
         x, _, _ = swimmer_geometry(ds, int(k), comoving)
         ax.plot(x[:, a], x[:, b], color="0.6", lw=0.8, zorder=3.5)
@@ -297,8 +478,9 @@ def plot_mean(ds, *, grid: xr.Dataset | None = None, average: xr.DataArray | Non
     fig.colorbar(mesh, ax=ax, label=r"$|\langle\mathbf{u}\rangle| / \max|\langle\mathbf{u}\rangle|$"
                  " (dimensionless)")
     _finish_map(ax, plane, frame_name, first, second,
-                f"beat-averaged flow over {window.n_periods} beat(s), "
-                f"max = {peak:.3g} L/$\\tau_0$")
+                f"beat-averaged flow over {window.n_periods} beat(s)\n"
+                rf"max $|\langle\mathbf{{u}}\rangle|$ = {peak:.3g} L/$\tau_0$ outside the "
+                "region the head sweeps (grey)")
     return fig
 
 

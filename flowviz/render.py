@@ -30,7 +30,15 @@ import xarray as xr
 
 from flowviz.export import head_mesh, plane_mesh, polyline
 from flowviz.fields import ROBUST_PERCENTILE, Targets, iter_frames, robust_limit, select_times
-from flowviz.grids import MOVIE_RESOLUTION, PLANES, comoving_frame, movie_grid, swimmer_geometry
+from flowviz.grids import (
+    MOVIE_RESOLUTION,
+    PLANES,
+    comoving_frame,
+    grid_points,
+    movie_grid,
+    swimmer_geometry,
+)
+from flowviz.plot import fill_hidden
 from flowviz.runfile import checks
 from flowviz.runfile.reader import open_run
 
@@ -226,6 +234,7 @@ def render_movie(ds, path, *, quantity: str = "vorticity", fps: float = 30, fram
     else:
         writer = imageio.get_writer(path, mode="I", duration=1000.0 / fps, loop=0)
     canvas = plane_mesh(grid)
+    shape = tuple(grid.sizes[d] for d in grid_points(grid)[1])
     canvas["value"] = np.zeros(canvas.n_points)
     ranges = []
     count = 0
@@ -244,7 +253,10 @@ def render_movie(ds, path, *, quantity: str = "vorticity", fps: float = 30, fram
             _camera(plotter, grid, size)
             for k, (t, values) in zip(indices, frames, strict=True):
                 scalar = frame_scalar(values, quantity, plane)
-                canvas["value"] = scalar
+                # inside the head: the harmonic continuation of the field, under the head's
+                # surface (flowviz.plot.fill_hidden), not NaN cells around it
+                grid_values = scalar.reshape(shape)
+                canvas["value"] = fill_hidden(grid_values, np.isfinite(grid_values)).ravel()
                 x, verts, tri = swimmer_geometry(ds, int(k), comoving)
                 if tube is None:
                     tube = _tube(x, TUBE_RADIUS)

@@ -9,7 +9,8 @@ import re
 
 import numpy as np
 import pytest
-from runfiles import pulsating_run, stokeslet_exact, tip_forces_run
+import xarray as xr
+from runfiles import head_run, pulsating_run, stokeslet_exact, tip_forces_run
 
 from flowviz.cli import main as flowviz_main
 from flowviz.fields import robust_limit
@@ -23,6 +24,8 @@ from flowviz.plot import (
     plot_vorticity,
 )
 from flowviz.runfile.contract import rotation_z
+from flowviz.stokes.mesh import spheroid_mesh
+from flowviz.stokes.rules import CURVED_HEAD_RULE
 
 FORCE = np.array([0.3, 1.0, 0.0])
 TIP = np.array([1.0, 0.0, 0.0])
@@ -42,9 +45,11 @@ def far_grid():
 
 
 def _quadmesh(fig):
-    from matplotlib.collections import QuadMesh
+    """The Gouraud-shaded map of a figure (a matplotlib TriMesh over the grid's points,
+    then the band points near the flagellum)."""
+    from matplotlib.collections import TriMesh
 
-    return next(c for c in fig.axes[0].collections if isinstance(c, QuadMesh))
+    return next(c for c in fig.axes[0].collections if isinstance(c, TriMesh))
 
 
 def test_robust_limit():
@@ -217,3 +222,138 @@ def test_cli_plot(stokeslet_run, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert "no such run file" in err[0]
+
+
+# -- the masks are the head's outline and the region it sweeps ------------------------
+
+HEAD = (0.0625, 0.0375, 0.0375)
+
+
+def _rocking_head(times, angles):
+    """A curved-element spheroid head (the swimmer's rule: the head is the spheroid HEAD)
+    at the origin at head angles ``angles``, a uniform body-frame traction, and the
+    force-free filament of runfiles.head_run at its +x pole."""
+    verts, tri = spheroid_mesh(HEAD, 80)
+    traction = np.tile([1.0, 0.3, 0.0], (tri.shape[0], 1))
+    runs = [head_run(verts, tri, traction, angle=a, head_rule=CURVED_HEAD_RULE,
+                     head_semi_axes=HEAD) for a in angles]
+    static = [v for v in runs[0].data_vars if "time" not in runs[0][v].dims]
+    ds = xr.concat([r.drop_vars(static) for r in runs], dim="time").assign_coords(
+        time=np.asarray(times, dtype=float))
+    return ds.assign(runs[0][static]).assign_attrs(runs[0].attrs)
+
+
+def _inside_ellipses(points, angles, pad=0.0):
+    """True where a point (M, 2) is inside the head's ellipse HEAD[0], HEAD[1] grown by
+    ``pad`` at any of the head angles."""
+    inside = np.zeros(points.shape[0], dtype=bool)
+    for a in angles:
+        body = points @ rotation_z(a)[:2, :2]
+        inside |= np.hypot(body[:, 0] / (HEAD[0] + pad), body[:, 1] / (HEAD[1] + pad)) < 1
+    return inside
+
+
+def _pixels(fig, points):
+    """RGB (M, 3) in [0, 1] of the rendered figure at the data points (M, 2) of its map, with
+    the streamlines and the centrelines hidden."""
+    ax = fig.axes[0]
+    for artist in [*ax.lines, *[p for p in ax.patches if type(p).__name__ == "FancyArrowPatch"],
+                   *[c for c in ax.collections if type(c).__name__ == "LineCollection"]]:
+        artist.set_visible(False)
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())[..., :3] / 255.0
+    col, row = ax.transData.transform(points).T
+    return image[image.shape[0] - 1 - np.round(row).astype(int), np.round(col).astype(int)]
+
+
+@pytest.mark.parametrize("kind", ["instantaneous", "mean"])
+def test_the_map_is_masked_by_the_head_outline_not_by_grid_cells(kind):
+    """Around the head, what a reader sees: every location outside the head's ellipse (at
+    the instant; over the beat window for the mean: the region it sweeps) by more than a
+    line width is coloured by the map, however near its grid point is to a masked one,
+    and every location inside it is grey. The grid is coarse (spacing a third of the
+    head's width), so the cells of the grid points inside the head stick out of the
+    ellipse: the locations tested are those in these cells."""
+    times = np.linspace(0.0, 1.0, 9)
+    angles = 0.5 * np.sin(2 * np.pi * times) if kind == "mean" else np.zeros(1)
+    ds = _rocking_head(times if kind == "mean" else [0.0], angles)
+    grid = plane_grid((-0.15, 0.15, -0.15, 0.15), 11)
+    if kind == "mean":
+        fig = plot_mean(ds, grid=grid, period=1.0, n_periods=1)
+    else:
+        fig = plot_instantaneous(ds, grid=grid)
+    fig.set_dpi(200)
+    fig.canvas.draw()
+    pts, _ = grid_points(grid)
+    h = 0.03
+    masked = pts[_inside_ellipses(pts[:, :2], angles), :2]
+    assert masked.shape[0] >= 3
+    # locations in the grid cells of the points inside the head, h/10 apart
+    offsets = np.linspace(-h / 2, h / 2, 11)
+    cells = (masked[:, None, None, :] + np.stack(np.meshgrid(offsets, offsets), -1)[None]
+             ).reshape(-1, 2)
+    # the outlines' width (1.6 pt) and two pixels of antialiasing, in units of L
+    ax = fig.axes[0]
+    line = (1.6 * 200 / 72 + 2) * np.ptp(ax.get_xlim()) / ax.bbox.width
+    outside = cells[~_inside_ellipses(cells, angles, line)]
+    inside = cells[_inside_ellipses(cells, angles, -line)]
+    assert outside.shape[0] > 20
+    assert inside.shape[0] > 20
+    rgb = _pixels(fig, np.vstack([outside, inside]))
+    chroma = rgb.max(axis=1) - rgb.min(axis=1)  # viridis > 0.3 everywhere; white, grey 0
+    assert np.all(chroma[: outside.shape[0]] > 0.15), "a location outside the head is blank"
+    assert np.all(chroma[outside.shape[0]:] < 0.05), "a location inside the head is coloured"
+
+
+def test_mean_colour_scale_ends_at_the_maximum_shown():
+    """The mean map's colour bar runs 0..1 of max |<u>| over the grid points outside the
+    region the head sweeps, the maximum the title states: the largest shown value is the
+    top of the colour scale (no saturation, no maximum hidden in the mask)."""
+    times = np.linspace(0.0, 1.0, 9)
+    angles = 0.5 * np.sin(2 * np.pi * times)
+    ds = _rocking_head(times, angles)
+    grid = plane_grid((-0.3, 0.3, -0.2, 0.2), (31, 21))
+    from flowviz import time_average
+
+    avg = time_average(ds, grid, period=1.0)
+    fig = plot_mean(ds, grid=grid, average=avg, period=1.0, n_periods=1)
+    speed = np.linalg.norm(avg.values, axis=-1).ravel()
+    pts, _ = grid_points(grid)
+    shown = ~_inside_ellipses(pts[:, :2], angles)
+    mesh = _quadmesh(fig)
+    assert mesh.get_clim() == (0.0, 1.0)
+    values = np.asarray(mesh.get_array())[: speed.size]
+    np.testing.assert_allclose(values[shown], speed[shown] / speed[shown].max(), rtol=1e-12)
+    assert values[shown].max() == 1.0
+    stated = float(re.search(r"= (\S+) L/", fig.axes[0].get_title()).group(1))
+    assert stated == pytest.approx(speed[shown].max(), rel=5e-3)
+    # the field is largest at the head: unmasked, the top would sit inside the swept region
+    assert np.nanmax(speed) > 1.05 * speed[shown].max()
+
+
+def test_snapshot_maps_are_refined_near_the_flagellum(stokeslet_run):
+    """Within BAND_CELLS grid spacings of the centreline the map also holds the points of a
+    grid REFINE times finer (band_points), carrying the flow there (flowviz.velocity at
+    those points: the map draws the field, not an interpolation of the coarse grid)."""
+    from flowviz import velocity
+    from flowviz.plot import BAND_CELLS, REFINE
+
+    grid = plane_grid((-0.4, 1.4, -0.4, 0.4), (19, 9))
+    h = 0.1
+    mesh = _quadmesh(plot_instantaneous(stokeslet_run, grid=grid))
+    tri = mesh._triangulation  # matplotlib keeps it private
+    n = grid.sizes["x"] * grid.sizes["y"]  # the grid's points first, then the band's
+    x, y, values = tri.x[n:], tri.y[n:], np.asarray(mesh.get_array())[n:]
+    assert x.size > 0
+    distance = np.hypot(np.clip(x, 0.0, 1.0) - x, y)  # to the centreline [0, 1] x {0}
+    assert distance.max() <= BAND_CELLS * h * (1 + 1e-12)
+    assert np.min(np.diff(np.unique(np.round(y, 12)))) == pytest.approx(h / REFINE)
+    u = velocity(stokeslet_run, np.column_stack([x, y, np.zeros_like(x)]), time=0.0)
+    np.testing.assert_allclose(values, np.linalg.norm(u.values, axis=1), rtol=1e-12)
+    # the flow varies on the band's scale there: the coarse grid's interpolation misses it
+    from scipy.interpolate import RegularGridInterpolator
+
+    coarse = np.linalg.norm(velocity(stokeslet_run, grid, time=0.0).values, axis=-1)
+    bilinear = RegularGridInterpolator((grid.y.values, grid.x.values), coarse)
+    interp = bilinear(np.column_stack([y, x]))
+    assert np.max(np.abs(interp - values)) > 0.1 * values.max()
