@@ -13,14 +13,16 @@ direction. Where the two branches part, the two beats coexist (bistability).
 The loop drawn is the one kept in the repository, gallery/data/loop_Sp4.nc, made by
 
     sperm hysteresis --Sp 4 --mu-a 4000:14000:1000 --beats 4 --transient 8 \
-        --max-time 40 --nf 61 --nh 80 --out loop/
+        --max-time 40 --nf 61 --nh 80 --D 0.00333 --head-semi-axes 0.1,0.05,0.05 \
+        --dt 0.0025 --tol 0.0004 --lag-interval 0.01 --lag-tol 0.2 --save-every 8 \
+        --scheme sbdf3 --disturbance-rule strang3 --workers 1 --no-progress --out loop4/
 
-(the package's defaults otherwise: D = 3.33e-3, head (0.1, 0.05, 0.05); about
-70 min on 2 cores); with the article's loop read off its Fig. 5
-(gallery/data/published_fig5.csv) in grey. Without that file the script runs a
-coarse loop itself (Nf = 31, mu_a = 6000..14000 in steps of 2000) into
-output/hysteresis/. Runtime: 2 s with the stored loop; about 15 s with --tiny
-(3 short points, too short to beat: every marker hollow).
+(its attribute ``command``; 21 points, about 1.5 min on one core); with the
+article's loop read off its Fig. 5 (gallery/data/published_fig5.csv) in grey.
+Without that file the script runs a coarse loop itself (Nf = 31, mu_a =
+6000..14000 in steps of 2000) into output/hysteresis/. Runtime: 2 s with the
+stored loop; about 15 s with --tiny (3 short points, too short to beat: every
+marker hollow).
 """
 
 # %%

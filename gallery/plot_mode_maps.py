@@ -15,11 +15,13 @@ not beat; a cross where the run stopped (the flagellum entered the head).
 The sweep drawn is the one kept in the repository, gallery/data/sweep_rest.nc,
 the summary that
 
-    sperm sweep --Sp 2,4,6,8,10,12 --mu-a 2000:14000:2000 --t-end 32 \\
-        --nf 61 --nh 80 --out sweep/
+    sperm sweep --Sp 2,4,6,8,10,12 --mu-a 2000:14000:2000 --t-end 32 --nf 61 \\
+        --nh 80 --D 0.00333 --head-semi-axes 0.1,0.05,0.05 --dt 0.0025 --tol 0.0004 \\
+        --lag-interval 0.01 --lag-tol 0.2 --save-every 8 --scheme sbdf3 \\
+        --disturbance-rule strang3 --workers 1 --no-progress --out sweep/
 
-wrote (defaults otherwise: D = 3.33e-3, head (0.1, 0.05, 0.05); 42 runs, about an
-hour on 2 cores). With --tiny the script draws the gallery's own tiny sweep
+wrote (its attribute ``command``; 42 runs, 3 of which stop by contact, about 3 min on
+one core). With --tiny the script draws the gallery's own tiny sweep
 instead (output/sweep/, 4 runs). Runtime: about 20 s (the linear curves).
 """
 

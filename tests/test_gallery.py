@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -125,3 +126,26 @@ def test_demo_small(tmp_path):
     decay = summary["decay_exponents"]
     assert decay["axial"]["exponent"] == pytest.approx(-2, abs=0.05)
     assert decay["transverse"]["exponent"] < -1.9
+
+
+def test_stored_figures_are_the_scripts_that_read_gallery_data():
+    tree = ast.parse((GALLERY / "run_all.py").read_text())
+    stored = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
+                  and n.targets[0].id == "STORED")
+    reads = {name for name in SCRIPTS if re.search(r'DATA / "\w+\.nc"',
+                                                   (GALLERY / name).read_text())}
+    assert set(stored) == reads
+
+
+@pytest.mark.parametrize("script", ["plot_hysteresis.py", "plot_clamped_peer.py"])
+def test_stored_figure_draws_the_committed_runs(script, tmp_path):
+    """Without --tiny, the figure is drawn from gallery/data/ in seconds and nothing is
+    simulated: the output folder holds the image only (plot_mode_maps.py reads its sweep
+    the same way, but computes its linear curves: minutes, behind --runslow's gallery)."""
+    env = dict(os.environ, MPLBACKEND="Agg")
+    done = subprocess.run([sys.executable, str(GALLERY / script), "--out", str(tmp_path)],
+                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300,
+                          check=False)
+    assert done.returncode == 0, done.stderr
+    assert [p.name for p in tmp_path.iterdir()] == [f"{IMAGES[script]}.png"]
+    _check_image(tmp_path / f"{IMAGES[script]}.png")

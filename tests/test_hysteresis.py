@@ -193,7 +193,8 @@ def test_the_drift_sees_a_beat_that_has_not_settled(beating_free_run):
     assert np.isnan(amplitude_drift(ds, 0.0, 1.0))  # no whole beat: no drift
 
 
-@pytest.mark.xfail(strict=False, reason="measured on the stored loop (gallery/data/loop_Sp4.nc, "
+@pytest.mark.xfail(strict=False, raises=AssertionError,
+                   reason="measured on the stored loop (gallery/data/loop_Sp4.nc, "
                    "Nf = 61, D = 3.33e-3): both branches leave mode 1 between mu_a = 10000 and "
                    "11000 and no mu_a holds both modes; the article's loop spans 5500-10000")
 def test_the_stored_loop_at_sp_4_is_bistable():

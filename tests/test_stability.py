@@ -451,6 +451,7 @@ def test_large_head_approaches_the_clamped_base():
             None,
             marks=pytest.mark.xfail(
                 strict=False,
+                raises=AssertionError,
                 reason="measured Hopf 6.1e3 at Sp = 12 with the fitted head (-30 %); no head "
                 "size reaches it: the clamped limit is 6.0e3 (docs/model.md §9.8)",
             ),

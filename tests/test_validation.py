@@ -267,7 +267,8 @@ def test_tethered_filament_reproduces_the_2019_peer_and_its_jump(peer_2019_runs)
     assert above["frequency_hz"] > below["frequency_hz"]
 
 
-@pytest.mark.xfail(strict=False, reason="measured 0.878 (mu_a = 5820, Nf = 41; 0.885 at "
+@pytest.mark.xfail(strict=False, raises=AssertionError,
+                   reason="measured 0.878 (mu_a = 5820, Nf = 41; 0.885 at "
                    "Nf = 61..241) and 0.886 (mu_a = 11928, Nf = 61); the article: more than "
                    "90 % in all cases")
 def test_two_principal_components_hold_90_percent_of_the_large_beats(free_beat, mode_two_run):
