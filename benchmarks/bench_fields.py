@@ -6,7 +6,7 @@ head of Nh = 320 triangles whose tractions solve its boundary-element problem
 for a rigid motion, sperm.hydro.head.HeadModel), on a 400 x 400 grid of the
 plane of the beat around the cell. Measured:
 
-1. the raw kernel: flowviz.stokes.kernels.stokeslet_sum of all far-field sources
+1. the raw kernel: flowviz.stokes.sums.stokeslet_sum of all far-field sources
    (Nf + q Nh point forces) at all grid points;
 2. the velocity field of one instant (flowviz.velocity: near-field refinement,
    inside-head mask and bookkeeping included), its pair rate M (Nf + q Nh) / time
@@ -35,7 +35,7 @@ import flowviz
 from flowviz.grids import run_extent
 from flowviz.runfile.contract import rotation_z
 from flowviz.sources import InstantFlow, body_layer, instant
-from flowviz.stokes.kernels import stokeslet_sum
+from flowviz.stokes.sums import stokeslet_sum
 
 
 def swimmer_like_run(n_frames: int, nf: int = 101, nh: int = 320) -> xr.Dataset:

@@ -6,11 +6,11 @@ For each configuration: the time of one step (the default scheme) of the free no
 (docs/model.md sections 7, 8) and of its parts, and the floor that each part's
 operation count implies at the machine's measured rates (the dense matrix-vector
 product with A_hh^-1's float32 copy, summed in float64, as the step applies it, and
-the serial Stokeslet kernel's pairs per second from flowviz.stokes.kernels):
+the serial Stokeslet kernel's pairs per second from flowviz.stokes.sums):
 
 - border rows: 3 Stokeslet sums ((Nf + Q) targets x Nh sources: the grid points and the
   junction rule's Q = 36 graded points of the first panel) for the functionals q_k, in
-  one pass (flowviz.stokes.kernels.stokeslet_sum3; the floor counts them as 3 sums);
+  one pass (flowviz.stokes.sums.stokeslet_sum3; the floor counts them as 3 sums);
 - banded LU: assembly, dgbtrf and the Schur complement of the 3 border unknowns;
 - head traction: 1 Stokeslet sum (Nh x (Nf + Q)) and one product with A_hh^-1 (3Nh x 3Nh, or
   its mirror-reduced form, about 3Nh/2 x 3Nh/2, sperm.hydro.coupling.mirror_plan);
@@ -38,8 +38,8 @@ import time
 
 import numpy as np
 
-from flowviz.stokes.kernels import stokeslet_sum
 from flowviz.stokes.quadrature import triangle_rule
+from flowviz.stokes.sums import stokeslet_sum
 from sperm import Params
 from sperm.hydro import slender
 from sperm.hydro.coupling import _matvec

@@ -1,4 +1,4 @@
-"""Benchmark of the Stokeslet sums of flowviz.stokes.kernels (docs/model.md §2.3).
+"""Benchmark of the Stokeslet sums of flowviz.stokes.sums (docs/model.md §2.3).
 
 One process, one set of inputs: N = 2000 point forces in the unit cube and M targets
 on a square grid in the plane z = 0.5 through them (M = 40,000, 250,000, 1,000,000;
@@ -17,7 +17,7 @@ micro-kernels run here on one thread over an L1-resident array:
 - exact double: the throughput of 1/sqrt(x) as sqrt and divide (the divider), in
   parallel with the kernel's other floating-point operations on the FMA ports;
 - fast double: the throughput of the kernel's own 1/sqrt (single-precision estimate
-  plus one fourth-order refinement step, flowviz.stokes.kernels._rsqrt_f64) plus the other
+  plus one fourth-order refinement step, flowviz.stokes.pair_sums._rsqrt_f64) plus the other
   operations;
 - single: the throughput of the single-precision estimate with one Newton step plus
   the other operations in single precision;
@@ -52,16 +52,15 @@ import numba
 import numpy as np
 from numba import float32, njit, prange
 
-from flowviz.stokes.kernels import (
+from flowviz.stokes.kernel_choice import double_kernel, measure_double_kernels
+from flowviz.stokes.pair_sums import (
     _raw_rsqrt_estimate,
     _rsqrt_f32,
     _rsqrt_f64,
-    _target_sum_exact,
     _wide_vectors,
-    double_kernel,
-    measure_double_kernels,
-    stokeslet_sum,
+    target_sum_exact,
 )
+from flowviz.stokes.sums import stokeslet_sum
 
 N_SOURCES = 2000
 SIZES = (40_000, 250_000, 1_000_000)
@@ -114,9 +113,9 @@ def numpy_reference(x, y, f, chunk=128):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def _exact_sum(t, s, out):
-    """The exact double-precision kernel of flowviz.stokes.kernels over all targets."""
+    """The exact double-precision kernel of flowviz.stokes.pair_sums over all targets."""
     for i in prange(t.shape[0]):
-        u = _target_sum_exact(t[i, 0], t[i, 1], t[i, 2], s)
+        u = target_sum_exact(t[i, 0], t[i, 1], t[i, 2], s)
         out[i, 0], out[i, 1], out[i, 2] = u
 
 

@@ -19,10 +19,10 @@ __version__ = "0.1.0"
 
 #: public name -> module that defines it
 _LAZY = {
-    "stokeslet_sum": "flowviz.stokes.kernels",
-    "stokeslet_gradient_sum": "flowviz.stokes.kernels",
-    "stokeslet_matrix": "flowviz.stokes.kernels",
-    "stokeslet_tensor": "flowviz.stokes.kernels",
+    "stokeslet_sum": "flowviz.stokes.sums",
+    "stokeslet_gradient_sum": "flowviz.stokes.sums",
+    "stokeslet_matrix": "flowviz.stokes.stokeslet",
+    "stokeslet_tensor": "flowviz.stokes.stokeslet",
     "detect_period": "flowviz.runfile.periodic",
     "velocity": "flowviz.fields",
     "vorticity": "flowviz.fields",

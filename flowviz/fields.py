@@ -5,7 +5,7 @@ a run (path or Dataset following the contract, docs/dataset.md), a grid of
 flowviz.grids.plane_grid or an (M, 3) array of points, and saved times; they
 return the lab-frame fluid velocity u of docs/model.md §11.1 (paper section
 "Flow fields") and the vorticity omega = curl u from the analytic Stokeslet
-gradient (flowviz.stokes.kernels.stokeslet_gradient_sum), never finite differences.
+gradient (flowviz.stokes.sums.stokeslet_gradient_sum), never finite differences.
 In the co-moving frame (grid attribute frame="body", docs/model.md §11.3) the
 targets move with the frame and vector components are along its axes; the
 velocity is still the fluid's (lab) velocity, not the velocity relative to

@@ -128,7 +128,7 @@ def dipole_velocity(D, points, prefactor: float = 1.0) -> np.ndarray:
     """Far field of the force dipole D at ``points`` relative to its centre.
 
     The 1/r^2 term of the multipole expansion of u = prefactor sum_n G(x - y_n) F_n
-    (G the Stokeslet of flowviz.stokes.kernels, no 1/(8 pi)): u_i = -prefactor D_jk d_k G_ij(x),
+    (G the Stokeslet of flowviz.stokes.stokeslet, no 1/(8 pi)): u_i = -prefactor D_jk d_k G_ij(x),
 
         u = prefactor [ 3 x (x.D^S.x)/r^5 + 2 D^A.x / r^3 ],
 

@@ -5,7 +5,7 @@ The flow of the paper's section "Flow fields" (docs/model.md §11.1),
     u(x, t) = (xi_perp / Sp^4) [ int_0^1 G(x - x_f(s)) f_f(s) ds
                                  + int_head G(x - y) f_h(y) dS(y) ],
 
-with G the Stokeslet of flowviz.stokes.kernels (no 1/(8 pi)), f_f the flagellum's
+with G the Stokeslet of flowviz.stokes.stokeslet (no 1/(8 pi)), f_f the flagellum's
 force per length and f_h the head's piecewise-constant tractions, both on the
 fluid, in the lab frame. The head's lab vertices are head_center + R(head_angle)
 head_vertices (R the rotation about e_z, head_vertices in the body frame).
@@ -27,7 +27,7 @@ Quadrature (docs/model.md §11.2):
   most half as long as its distance to the target (each (target, panel) pair
   sums over that panel's rule at the pair's level minus its level-0 rule, one
   segment per (panel, level) in use, all pairs in one segmented kernel call,
-  flowviz.stokes.kernels.stokeslet_sum_segments);
+  flowviz.stokes.sums.stokeslet_sum_segments);
 - targets near the head (within NEAR_FACTOR longest edges of its bounding
   sphere) get the whole head term from flowviz.stokes.single_layer.SingleLayer.evaluate,
   the package's one near-surface single layer (polar-sinh rule for D <
@@ -55,18 +55,13 @@ from scipy.interpolate import CubicSpline
 
 from flowviz.runfile import checks
 from flowviz.runfile.contract import rotation_z
-from flowviz.stokes.kernels import (
-    PAD,
-    block_into,
-    check_points,
-    finish_block,
-    kernel_frame,
-    serial_and_parallel,
-    stokeslet_gradient_sum,
-    stokeslet_sum,
-)
+from flowviz.stokes.blocks import block_into, finish_block, kernel_frame
+from flowviz.stokes.pair_sums import PAD
 from flowviz.stokes.rules import head_rule_parts
 from flowviz.stokes.single_layer import SingleLayer
+from flowviz.stokes.stokeslet import check_points
+from flowviz.stokes.sums import stokeslet_gradient_sum, stokeslet_sum
+from flowviz.stokes.target_loops import serial_and_parallel
 
 __all__ = [
     "FLAGELLUM_NEAR",
@@ -416,7 +411,7 @@ def _base_rule(coeffs, s):
 @njit(cache=True, error_model="numpy")
 def _line_sources(p, nodes, s, h, coeffs, centres, radii, cap, base, centre, scale, pad):
     """The refinement sources of target p (3,) near the centreline, as one (6, n') array
-    in the layout of flowviz.stokes.kernels (coordinates (y - centre) scale, n' a multiple of
+    in the layout of flowviz.stokes.blocks (coordinates (y - centre) scale, n' a multiple of
     ``pad``, zero-force padding): for every panel of level l > 0 (_level), its rule at
     level l (_panel_points) and its level-0 rule (columns of ``base``) with negated
     forces. A block of segments (_polyline_balls) whose ball is at least 2 max(h) from
@@ -450,9 +445,9 @@ def _line_sources(p, nodes, s, h, coeffs, centres, radii, cap, base, centre, sca
 
 def _line_loop(target_range):
     """The loop of the refined line rule over targets near the centreline, compiled
-    (flowviz.stokes.kernels.serial_and_parallel) with ``target_range`` = range (serial) or
+    (flowviz.stokes.target_loops.serial_and_parallel) with ``target_range`` = range (serial) or
     prange (numba threads): target x[i] sums over
-    its _line_sources, its velocity into velocity[i] (flowviz.stokes.kernels.block_sum) or,
+    its _line_sources, its velocity into velocity[i] (flowviz.stokes.blocks.block_sum) or,
     with ``gradient``, its gradient into grad[i] (block_gradient); t holds the targets
     in the kernels' coordinates (x - centre) scale, the sums are in those coordinates
     (``single``: float32 arithmetic)."""
@@ -510,7 +505,7 @@ class InstantFlow:
 
     Both are the lab-frame fluid velocity u of docs/model.md §11.1 (with its
     prefactor xi_perp / Sp^4) and its gradient [i, a, b] = d u_a / d x_b, the
-    latter from flowviz.stokes.kernels.stokeslet_gradient_sum (the analytic gradient
+    latter from flowviz.stokes.sums.stokeslet_gradient_sum (the analytic gradient
     of the Stokeslet). Quadrature as in the module docstring; NaN inside the head.
     """
 

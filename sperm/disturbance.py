@@ -22,8 +22,8 @@ import functools
 import numpy as np
 from numba import njit
 
-from flowviz.stokes.kernels import double_exact
-from flowviz.stokes.single_layer import velocity_serial
+from flowviz.stokes.kernel_choice import double_exact
+from flowviz.stokes.near_field import velocity_serial
 from sperm.hydro import slender
 from sperm.hydro.coupling import body_points
 from sperm.hydro.slender import nonlocal_core
@@ -37,7 +37,7 @@ def _disturbance_core(x, phi, f, nonlocal_args, exact, x0, R, f_head_body, junct
     (:meth:`Disturbance.velocity`, docs/model.md §7.4): K by sperm.hydro.slender's
     nonlocal_core (``nonlocal_args`` its (w, S, D1 weights)), H at the body-frame points
     R^T (x - x0) + x_junction by the head's serial single layer
-    (flowviz.stokes.single_layer.velocity_serial with the layer's ``plan``,
+    (flowviz.stokes.near_field.velocity_serial with the layer's ``plan``,
     SingleLayer.serial_plan), rotated to the lab frame, H R^T."""
     w, self_sum, d1w = nonlocal_args
     u = nonlocal_core(x, phi, f, w, self_sum, d1w, exact)

@@ -1,4 +1,5 @@
-"""Tests of the Stokeslet kernels (flowviz.stokes.kernels; docs/model.md §2).
+"""Tests of the Stokeslet kernels (flowviz.stokes: stokeslet, sums, target_loops,
+kernel_choice; docs/model.md §2).
 
 References: a plain numpy evaluation written here from stokeslet_tensor and from the
 gradient formula Eq. (2.3); fmm3dpy's Stokes FMM (a trusted peer); a fourth-order
@@ -16,17 +17,15 @@ import textwrap
 import numpy as np
 import pytest
 
-from flowviz.stokes.kernels import (
+from flowviz.stokes.stokeslet import check_points, stokeslet_matrix, stokeslet_tensor
+from flowviz.stokes.sums import (
     PackedPoints,
-    check_points,
     stokeslet_gradient_sum,
     stokeslet_gradient_sum_segments,
-    stokeslet_matrix,
     stokeslet_sum,
     stokeslet_sum3,
     stokeslet_sum_packed,
     stokeslet_sum_segments,
-    stokeslet_tensor,
 )
 
 TOLERANCE = {"double": 1e-12, "single": 1e-5}
@@ -378,8 +377,8 @@ def test_reference_comparison_without_jit():
         import numpy as np
         import numba
         assert numba.config.DISABLE_JIT
-        from flowviz.stokes.kernels import (stokeslet_gradient_sum, stokeslet_matrix,
-                                     stokeslet_sum, stokeslet_sum3)
+        from flowviz.stokes.stokeslet import stokeslet_matrix
+        from flowviz.stokes.sums import stokeslet_gradient_sum, stokeslet_sum, stokeslet_sum3
         from tests.test_kernels import (TOLERANCE, random_problem, reference_gradient,
                                         reference_sum, relative_error)
         rng = np.random.default_rng(7)
@@ -418,12 +417,12 @@ def test_reference_comparison_without_jit():
 @pytest.fixture
 def fresh_choice(monkeypatch, tmp_path):
     """A process that has not chosen its double kernel yet, with an empty cache."""
-    from flowviz.stokes import kernels
+    from flowviz.stokes import kernel_choice
 
-    monkeypatch.setattr(kernels, "_chosen", {})
+    monkeypatch.setattr(kernel_choice, "_chosen", {})
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.delenv(kernels.KERNEL_ENV, raising=False)
-    return kernels
+    monkeypatch.delenv(kernel_choice.KERNEL_ENV, raising=False)
+    return kernel_choice
 
 
 @pytest.mark.parametrize("kernel", ["estimate", "exact"])
@@ -455,11 +454,11 @@ def test_compiled_entry_points_are_the_serial_sums(rng, fresh_choice, monkeypatc
     """serial_sum, serial_sum3 and serial_segments_sum (the sums that compiled callers, the
     swimmer's time step, run) give stokeslet_sum, stokeslet_sum3 and stokeslet_sum_segments
     of the kernel that double_exact names (the same loops, to round-off), and numpy's."""
-    from flowviz.stokes.kernels import (
-        PAD,
-        Sources3,
-        _pack_segments,
-        double_exact,
+    from flowviz.stokes.kernel_choice import double_exact
+    from flowviz.stokes.pair_sums import PAD
+    from flowviz.stokes.sums import Sources3
+    from flowviz.stokes.target_loops import (
+        pack_segments,
         pack_sources,
         serial_segments_sum,
         serial_sum,
@@ -480,7 +479,7 @@ def test_compiled_entry_points_are_the_serial_sums(rng, fresh_choice, monkeypatc
     np.testing.assert_allclose(out3, stokeslet_sum3(x, y, fields, parallel=False),
                                rtol=1e-14, atol=1e-14 * np.abs(out3).max())
     x, y, f, offsets = segmented_problem(rng)
-    b, packed = _pack_segments(y, f, offsets, PAD["double"], np.zeros(3), 1.0)
+    b, packed = pack_segments(y, f, offsets, PAD["double"], np.zeros(3), 1.0)
     out = np.zeros((x.shape[0], 3))
     serial_segments_sum(x, b, packed, np.arange(x.shape[0]), out, double_exact())
     np.testing.assert_allclose(out, stokeslet_sum_segments(x, y, f, offsets, parallel=False),

@@ -27,8 +27,8 @@ from flowviz.moments import (
     source_moments,
 )
 from flowviz.runfile.contract import RunFileError, rotation_z
-from flowviz.stokes.kernels import stokeslet_sum
 from flowviz.stokes.quadrature import element_quadrature
+from flowviz.stokes.sums import stokeslet_sum
 
 EPSILON = 0.005
 AXES = (0.0625, 0.0375, 0.0375)

@@ -12,7 +12,6 @@ import math
 import numpy as np
 import pytest
 
-from flowviz.stokes.kernels import stokeslet_sum, stokeslet_tensor
 from flowviz.stokes.mesh import project_onto_spheroid, spheroid_mesh
 from flowviz.stokes.quadrature import (
     element_quadrature,
@@ -22,6 +21,8 @@ from flowviz.stokes.quadrature import (
 )
 from flowviz.stokes.rules import HEAD_RULE, RULE_DEGREES, NearRule
 from flowviz.stokes.single_layer import SingleLayer, single_layer, single_layer_matrix
+from flowviz.stokes.stokeslet import stokeslet_tensor
+from flowviz.stokes.sums import stokeslet_sum
 
 TRIANGLE = np.array([[0.1, 0.2, 0.0], [1.3, 0.1, 0.2], [0.4, 1.1, -0.3]])
 
@@ -306,9 +307,9 @@ def test_evaluate_equals_the_dense_matrix(head_layer, rng, monkeypatch, kernel):
     by either double kernel. The serial evaluation is one compiled call
     (velocity_serial, the swimmer's u^d), the parallel one the Python orchestration of
     the same primitives: they agree to round-off."""
-    from flowviz.stokes import kernels
+    from flowviz.stokes import kernel_choice
 
-    monkeypatch.setattr(kernels, "_chosen", {"double": kernel})
+    monkeypatch.setattr(kernel_choice, "_chosen", {"double": kernel})
     layer = head_layer
     v, tri = layer.vertices, layer.triangles
     f = rng.normal(size=(layer.n_triangles, 3))

@@ -104,7 +104,7 @@ def test_no_slip_on_the_head(free_run):
     sol = sw.solve(phi, n_plus, n_minus, x0, lag)
     f_h = sw.head_traction(sol)  # body frame
     xb = (sol.x - x0) @ sol.rotation + sw.junction
-    from flowviz.stokes.kernels import stokeslet_matrix
+    from flowviz.stokes.stokeslet import stokeslet_matrix
 
     points, forces = sw.junction_rule.sources(xb, sol.f_flagellum @ sol.rotation)  # §7.3
     a_hf = stokeslet_matrix(head.collocation, points) @ forces.ravel()
@@ -351,7 +351,7 @@ def test_motor_rates_solve_the_linearly_implicit_kinetics(rng, D):
 def test_border_weights_are_the_adjoint_of_the_flagellum_to_head_rule(rng):
     """sum_j g_k,j . f_j = sum_j w_j b_k,j . f_j - q_k . (A_hf f) for any f (docs §7.3):
     the border rows apply the transpose of the junction rule's sources (A_hf)."""
-    from flowviz.stokes.kernels import stokeslet_sum
+    from flowviz.stokes.sums import stokeslet_sum
     from sperm import flagellum
     from sperm.hydro.coupling import ez_cross
 
@@ -527,7 +527,7 @@ def test_sources_are_the_bodys_force_and_torque_free_point_forces(free_run):
     weights times f_h, lab frame, sum to zero force and torque (the cell is force- and
     torque-free); and their Stokeslet sum at the flagellum nodes far from the head is the
     head's single layer there, rotated to the lab frame (docs/model.md §7.4)."""
-    from flowviz.stokes.kernels import stokeslet_sum
+    from flowviz.stokes.sums import stokeslet_sum
 
     sim, _ = free_run
     sw = sim.swimmer

@@ -49,12 +49,12 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from flowviz.runfile import checks
-from flowviz.stokes.kernels import check_points
 from flowviz.stokes.rules import (
     CURVED_SUFFIX,
     HEAD_RULE,
@@ -63,10 +63,17 @@ from flowviz.stokes.rules import (
     PANEL,
     head_rule_parts,
 )
+from flowviz.stokes.stokeslet import check_points
 
 __all__ = [
+    "FLAT",
+    "PolarRule",
+    "check_mesh",
     "element_quadrature",
+    "pair_rules",
+    "polar_rule",
     "target_rule",
+    "target_rule_core",
     "triangle_geometry",
     "triangle_rule",
 ]
@@ -127,8 +134,8 @@ _RULES = {
     ),
 }
 
-#: the axes argument of the numba kernels for flat elements
-_FLAT = np.zeros(3)
+#: the semi-axes of a PolarRule for flat elements
+FLAT = np.zeros(3)
 
 #: a target closer to an element's plane than this fraction of its edge is on the plane
 _ON_PLANE = 1e-10
@@ -150,7 +157,8 @@ def triangle_rule(name: str) -> tuple[np.ndarray, np.ndarray]:
     return points.copy(), weights.copy()
 
 
-def _check_mesh(vertices, triangles) -> tuple[np.ndarray, np.ndarray]:
+def check_mesh(vertices, triangles) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices (Nv, 3) float64 and triangles (Nh, 3) int64 of a mesh, or ValueError."""
     v = check_points("vertices", vertices)
     t = np.asarray(triangles)
     if t.ndim != 2 or t.shape[1] != 3 or t.shape[0] == 0:
@@ -168,7 +176,7 @@ def triangle_geometry(vertices, triangles) -> dict[str, np.ndarray]:
     Normals follow the corner order (v1 - v0) x (v2 - v0), i.e. outward for an
     outward-oriented mesh. Degenerate (zero-area) triangles raise ValueError.
     """
-    v, t = _check_mesh(vertices, triangles)
+    v, t = check_mesh(vertices, triangles)
     c = v[t]
     cross = np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
     twice_area = np.linalg.norm(cross, axis=1)
@@ -203,7 +211,7 @@ def element_quadrature(vertices, triangles, rule: str = HEAD_RULE,
     if curved and semi_axes is None:
         raise ValueError(f"rule = {rule + CURVED_SUFFIX!r} needs the ellipsoid's semi_axes")
     bary, w = triangle_rule(rule)
-    v, t = _check_mesh(vertices, triangles)
+    v, t = check_mesh(vertices, triangles)
     areas = triangle_geometry(v, t)["areas"]
     points = np.matmul(bary, v[t]).reshape(-1, 3)
     weights = (areas[:, None] * w[None, :]).reshape(-1)
@@ -275,18 +283,43 @@ def _closest_on_ellipsoid(x, axes):
 # -- the polar-sinh (near-)singular rule ------------------------------------------
 
 
+class PolarRule(NamedTuple):
+    """The settings of the polar-sinh rule on one mesh's elements, one argument of the
+    compiled rule (target_rule_core): Gauss-Legendre nodes and weights on [-1, 1] of the
+    angular variable s (s_nodes, s_weights) and the radial one t (t_nodes, t_weights),
+    the panel length, and the semi-axes of the ellipsoid of curved elements (FLAT:
+    flat triangles). Made by :func:`polar_rule`."""
+
+    s_nodes: np.ndarray
+    s_weights: np.ndarray
+    t_nodes: np.ndarray
+    t_weights: np.ndarray
+    panel: float
+    axes: np.ndarray
+
+
+def polar_rule(n_angular: int, n_radial: int, axes=None) -> PolarRule:
+    """The PolarRule of n_angular x n_radial Gauss nodes per panel of length PANEL, on flat
+    triangles (``axes`` None) or on the curved elements of an ellipsoid of semi-axes
+    ``axes`` (a (3,) float array of checks.semi_axes)."""
+    s_nodes, s_weights = _gauss(n_angular)
+    t_nodes, t_weights = _gauss(n_radial)
+    return PolarRule(s_nodes, s_weights, t_nodes, t_weights, float(PANEL),
+                     FLAT if axes is None else axes)
+
+
 @njit(cache=True, error_model="numpy")
-def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel, pts, wts, k,
-                      fill, axes):
-    """Polar-sinh rule of triangle (a, b, c) for target x (module docstring).
+def target_rule_core(x, a, b, c, rule, pts, wts, k, fill):
+    """Polar-sinh rule of triangle (a, b, c) for target x (module docstring), with the
+    nodes, panel length and semi-axes of ``rule`` (a PolarRule).
 
     Writes points and weights into pts[k:], wts[k:] if ``fill``, and returns the
     index after the last point (so a call with fill=False counts the points).
     Gauss-Legendre nodes and weights are given on [-1, 1]; the s and t ranges are
-    cut into equal panels no longer than ``panel``, each with all the nodes.
+    cut into equal panels no longer than ``rule.panel``, each with all the nodes.
 
-    Curved element (axes[0] > 0: the triangle's radial projection onto the
-    ellipsoid of semi-axes ``axes``, docs/model.md §3.5): the rule is built in the
+    Curved element (rule.axes[0] > 0: the triangle's radial projection onto the
+    ellipsoid of semi-axes ``rule.axes``, docs/model.md §3.5): the rule is built in the
     flat triangle as parameter plane around p = the plane's point on the ray
     through y*, the ellipsoid's point nearest to x, with d = |x - y*| and the
     radial scale d / |DP w| (DP the projection's differential at p); on the
@@ -294,6 +327,7 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
     longer constant and gets the t nodes on u in [0, 1]. Every point p is then
     mapped to P(p) and its weight multiplied by J(p) (Eq. (3.3d)).
     """
+    s_nodes, s_weights, t_nodes, t_weights, panel, axes = rule
     curved = axes[0] > 0.0
     n0 = (b[1] - a[1]) * (c[2] - a[2]) - (b[2] - a[2]) * (c[1] - a[1])
     n1 = (b[2] - a[2]) * (c[0] - a[0]) - (b[0] - a[0]) * (c[2] - a[2])
@@ -431,18 +465,16 @@ def _target_rule_core(x, a, b, c, s_nodes, s_weights, t_nodes, t_weights, panel,
 
 
 @njit(cache=True, error_model="numpy")
-def _pair_rules(targets, corners, pair_target, pair_element, s_nodes, s_weights, t_nodes,
-                t_weights, panel, offsets, pts, wts, fill, axes):
-    """Polar-sinh rules of (target, element) pairs, counts into offsets[1:] or points: with
-    fill=False, offsets[m + 1] receives the size of pair m's rule; with fill=True, pair
-    m's points and weights go to pts, wts[offsets[m]:offsets[m + 1]]."""
+def _pair_rules_core(targets, corners, pair_target, pair_element, rule, offsets, pts, wts,
+                     fill):
+    """Polar-sinh rules (``rule`` a PolarRule) of (target, element) pairs, counts into
+    offsets[1:] or points: with fill=False, offsets[m + 1] receives the size of pair m's
+    rule; with fill=True, pair m's points and weights go to pts, wts[offsets[m]:offsets[m + 1]]."""
     for m in range(pair_target.shape[0]):
         e = pair_element[m]
         start = offsets[m] if fill else 0
-        end = _target_rule_core(
-            targets[pair_target[m]], corners[e, 0], corners[e, 1], corners[e, 2],
-            s_nodes, s_weights, t_nodes, t_weights, panel, pts, wts, start, fill, axes,
-        )
+        end = target_rule_core(targets[pair_target[m]], corners[e, 0], corners[e, 1],
+                               corners[e, 2], rule, pts, wts, start, fill)
         if not fill:
             offsets[m + 1] = end
 
@@ -454,21 +486,16 @@ def _gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
     return nodes.astype(np.float64), weights.astype(np.float64)
 
 
-def _rules(targets, corners, pair_target, pair_element, n_angular, n_radial, axes=None):
-    """Flat points (K, 3), weights (K,) and offsets (P + 1,) of the pairs' rules (for the
-    dense matrix and target_rule; SingleLayer.evaluate makes them target by target)."""
-    s_nodes, s_weights = _gauss(n_angular)
-    t_nodes, t_weights = _gauss(n_radial)
+def pair_rules(targets, corners, pair_target, pair_element, rule: PolarRule):
+    """Points (K, 3), weights (K,) and offsets (P + 1,) of the pairs' polar-sinh rules (for
+    the dense matrix and target_rule; SingleLayer.evaluate makes them target by target)."""
     offsets = np.zeros(pair_target.shape[0] + 1, dtype=np.int64)
-    dummy_p, dummy_w = np.empty((0, 3)), np.empty(0)
-    args = (targets, corners, pair_target, pair_element, s_nodes, s_weights, t_nodes, t_weights,
-            PANEL)
-    axes = _FLAT if axes is None else axes
-    _pair_rules(*args, offsets, dummy_p, dummy_w, False, axes)
+    args = (targets, corners, pair_target, pair_element, rule)
+    _pair_rules_core(*args, offsets, np.empty((0, 3)), np.empty(0), False)
     offsets = np.cumsum(offsets)
     pts = np.empty((offsets[-1], 3))
     wts = np.empty(offsets[-1])
-    _pair_rules(*args, offsets, pts, wts, True, axes)
+    _pair_rules_core(*args, offsets, pts, wts, True)
     return pts, wts, offsets
 
 
@@ -504,5 +531,5 @@ def target_rule(target, corners, n_angular: int = N_ANGULAR, n_radial: int = N_R
     checks.shape("corners", tri, (3, 3))
     triangle_geometry(tri, np.array([[0, 1, 2]]))
     zero = np.zeros(1, np.int64)
-    pts, wts, _ = _rules(x, tri[None], zero, zero, n_angular, n_radial, axes)
+    pts, wts, _ = pair_rules(x, tri[None], zero, zero, polar_rule(n_angular, n_radial, axes))
     return pts, wts

@@ -8,8 +8,10 @@ the swimmer's head (sperm.hydro.head) and by flowviz's near-head flows
 applies per (target, element) pair, the triangle rules, the polar-sinh
 near-singular rule and the curved elements' mapping, are flowviz.stokes.quadrature's;
 their settings (NEAR_FACTOR, POLAR_FACTOR, N_ANGULAR, N_RADIAL, ...) are the layer's
-`NearRule` (flowviz.stokes.rules), fixed when it is built.
+`NearRule` (flowviz.stokes.rules), fixed when it is built; the near-pair search, the
+corrections and the serial velocity in one compiled call are flowviz.stokes.near_field's.
 """
+
 
 from __future__ import annotations
 
@@ -18,301 +20,47 @@ import itertools
 
 import numpy as np
 import scipy.sparse
-from numba import njit
 
 from flowviz.runfile import checks
-from flowviz.stokes.kernels import (
-    EXTENT_MAX,
-    PAD,
+from flowviz.stokes.blocks import kernel_frame
+from flowviz.stokes.kernel_choice import double_exact
+from flowviz.stokes.near_field import (
+    CORRECTIONS,
+    NEAR_PAIRS,
+    PARALLEL_MIN_TARGETS,
+    LayerPlan,
+    NearTargets,
+    element_sources,
+    group_starts,
+    mid_by_element,
+    on_surface_loop,
+    velocity_serial,
+)
+from flowviz.stokes.quadrature import (
+    FLAT,
+    PolarRule,
+    check_mesh,
+    element_quadrature,
+    pair_rules,
+    polar_rule,
+    triangle_geometry,
+)
+from flowviz.stokes.rules import CURVED_SUFFIX, HEAD_RULE, NearRule, head_rule_parts
+from flowviz.stokes.stokeslet import EXTENT_MAX, abs_max, check_points, stokeslet_matrix
+from flowviz.stokes.sums import (
     PackedPoints,
-    _abs_max,
-    _fill_forces,
-    _pack_segments,
-    block_into,
-    check_points,
-    double_exact,
-    finish_block,
-    kernel_frame,
-    serial_and_parallel,
-    serial_segments_sum,
-    serial_sum,
     stokeslet_gradient_sum,
     stokeslet_gradient_sum_segments,
-    stokeslet_matrix,
     stokeslet_sum,
     stokeslet_sum_packed,
     stokeslet_sum_segments,
 )
-from flowviz.stokes.quadrature import (
-    _FLAT,
-    _check_mesh,
-    _gauss,
-    _rules,
-    _target_rule_core,
-    element_quadrature,
-    triangle_geometry,
-)
-from flowviz.stokes.rules import CURVED_SUFFIX, HEAD_RULE, PANEL, NearRule, head_rule_parts
 
 __all__ = [
-    "PARALLEL_MIN_TARGETS",
     "SingleLayer",
     "single_layer",
     "single_layer_matrix",
-    "velocity_serial",
 ]
-
-
-_PAD_DOUBLE, _PAD_SINGLE = PAD["double"], PAD["single"]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _is_near(x, i, centroids, edges, e, factor):
-    """D / h of target i and element e if it is below ``factor``, else -1."""
-    r0 = x[i, 0] - centroids[e, 0]
-    r1 = x[i, 1] - centroids[e, 1]
-    r2 = x[i, 2] - centroids[e, 2]
-    d = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2) / edges[e]
-    return d if d < factor else -1.0
-
-
-def _near_pair_loop(target_range):
-    """The near-pair search with ``target_range`` = range (serial) or prange
-    (flowviz.stokes.kernels.serial_and_parallel compiles both)."""
-
-    def near_pair_kernel(x, centroids, edges, center, reach, factor):
-        """(target, element) pairs with D = |x - centroid| < factor h, sorted by target, and D / h.
-
-        Brute force over the centroids, skipping targets at least ``reach`` from
-        ``center`` (no centroid can then be near); the exact test D / h < factor runs
-        only where the squared distance passes the test with (factor h)^2 enlarged by
-        1e-12 relative. Two passes over the targets: count, then fill.
-        """
-        m, nh = x.shape[0], centroids.shape[0]
-        reach2 = reach * reach
-        loose = (factor * edges) ** 2 * (1.0 + 1e-12)
-        count = np.zeros(m + 1, np.int64)
-        for i in target_range(m):
-            c0 = x[i, 0] - center[0]
-            c1 = x[i, 1] - center[1]
-            c2 = x[i, 2] - center[2]
-            if c0 * c0 + c1 * c1 + c2 * c2 >= reach2:
-                continue
-            n = 0
-            for e in range(nh):
-                r0 = x[i, 0] - centroids[e, 0]
-                r1 = x[i, 1] - centroids[e, 1]
-                r2 = x[i, 2] - centroids[e, 2]
-                if r0 * r0 + r1 * r1 + r2 * r2 < loose[e] and _is_near(x, i, centroids, edges, e,
-                                                                       factor) >= 0.0:
-                    n += 1
-            count[i + 1] = n
-        start = np.cumsum(count)
-        total = start[m]
-        pair_target = np.empty(total, np.int64)
-        pair_element = np.empty(total, np.int64)
-        ratio = np.empty(total)
-        for i in target_range(m):
-            k = start[i]
-            if k == start[i + 1]:
-                continue
-            for e in range(nh):
-                r0 = x[i, 0] - centroids[e, 0]
-                r1 = x[i, 1] - centroids[e, 1]
-                r2 = x[i, 2] - centroids[e, 2]
-                if r0 * r0 + r1 * r1 + r2 * r2 < loose[e]:
-                    d = _is_near(x, i, centroids, edges, e, factor)
-                    if d >= 0.0:
-                        pair_target[k] = i
-                        pair_element[k] = e
-                        ratio[k] = d
-                        k += 1
-        return pair_target, pair_element, ratio
-
-    return near_pair_kernel
-
-
-#: _NEAR_PAIRS[parallel]: numba threads pay off from this many targets (flow fields);
-#: the swimmer's per-step searches (~100 targets) stay serial, since a parallel region
-#: inside every step costs wake-ups and, on a loaded machine, waits for descheduled threads
-_NEAR_PAIRS = serial_and_parallel(_near_pair_loop)
-PARALLEL_MIN_TARGETS = 4096
-
-
-@njit(cache=True, error_model="numpy")
-def _target_sources(i, lo, hi, x, pair_element, polar, skip, surface, f, corners,
-                    regular_points, regular_weights, mid_points, mid_weights, s_nodes, s_weights,
-                    t_nodes, t_weights, centre, scale, pad, axes):
-    """The near-pair correction sources of target x[i] (its pairs lo:hi) for
-    SingleLayer.evaluate, as one (6, n') array in the layout of flowviz.stokes.kernels
-    (rows y_x, y_y, y_z, f_x, f_y, f_z; coordinates (y - centre) scale; n' the
-    multiple of ``pad`` above n, padded with sources of zero force).
-
-    Per pair with element e, unless ``skip`` (corrected element by element
-    instead): its rule, the polar-sinh rule (``polar``) or MID_RULE, with forces
-    +w f_e; then, unless the target is on the surface (``surface``), its regular
-    rule with -w f_e. A target on the surface also gets the regular rules of all
-    its far elements (+w f_e). Two passes: count, then fill.
-    """
-    nh = f.shape[0]
-    q = regular_weights.shape[0] // nh
-    q_mid = mid_weights.shape[0] // nh
-    xi = x[i]
-    no_points = np.empty((0, 3))
-    no_weights = np.empty(0)
-    n = 0
-    for m in range(lo, hi):
-        e = pair_element[m]
-        if skip[m]:
-            continue
-        if polar[m]:
-            n = _target_rule_core(xi, corners[e, 0], corners[e, 1], corners[e, 2], s_nodes,
-                                  s_weights, t_nodes, t_weights, PANEL, no_points, no_weights,
-                                  n, False, axes)
-        else:
-            n += q_mid
-        if not surface:
-            n += q
-    if surface:
-        n += (nh - (hi - lo)) * q
-    width = -(-n // pad) * pad
-    s = np.empty((6, width))
-    points = s[:3].T
-    weights = np.empty(width)
-    k = 0
-    for m in range(lo, hi):
-        e = pair_element[m]
-        first = k
-        if skip[m]:
-            continue
-        if polar[m]:
-            k = _target_rule_core(xi, corners[e, 0], corners[e, 1], corners[e, 2], s_nodes,
-                                  s_weights, t_nodes, t_weights, PANEL, points, weights, k, True,
-                                  axes)
-        else:
-            for r in range(e * q_mid, (e + 1) * q_mid):
-                for a in range(3):
-                    points[k, a] = mid_points[r, a]
-                weights[k] = mid_weights[r]
-                k += 1
-        if not surface:
-            for r in range(e * q, (e + 1) * q):
-                for a in range(3):
-                    points[k, a] = regular_points[r, a]
-                weights[k] = -regular_weights[r]
-                k += 1
-        for r in range(first, k):
-            for a in range(3):
-                s[3 + a, r] = weights[r] * f[e, a]
-    if surface:
-        near = np.zeros(nh, np.bool_)
-        for m in range(lo, hi):
-            near[pair_element[m]] = True
-        for e in range(nh):
-            if near[e]:
-                continue
-            for r in range(e * q, (e + 1) * q):
-                for a in range(3):
-                    points[k, a] = regular_points[r, a]
-                    s[3 + a, k] = regular_weights[r] * f[e, a]
-                k += 1
-    finish_block(s, k, centre, scale)
-    return s
-
-
-def _correction_loop(target_range):
-    """The loop of SingleLayer.evaluate's near-pair corrections over near targets,
-    with ``target_range`` = range (serial) or prange (numba threads; compiled by
-    flowviz.stokes.kernels.serial_and_parallel): target
-    j = targets[j] with pairs starts[j]:starts[j + 1] sums over its _target_sources,
-    its velocity into velocity[j] (flowviz.stokes.kernels.block_sum) or, with ``gradient``,
-    its gradient into grad[j] (block_gradient); t holds the targets in the kernels'
-    coordinates (x - centre) scale, the sums are in those coordinates (``single``:
-    float32 arithmetic)."""
-
-    def corrections(single, x, t, targets, starts, pair_element, polar, skip, on_surface, f,
-                    corners, regular_points, regular_weights, mid_points, mid_weights, s_nodes,
-                    s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad,
-                    axes):
-        pad = _PAD_SINGLE if single else _PAD_DOUBLE
-        for j in target_range(targets.shape[0]):
-            i = targets[j]
-            s = _target_sources(i, starts[j], starts[j + 1], x, pair_element, polar, skip,
-                                on_surface[i], f, corners, regular_points, regular_weights,
-                                mid_points, mid_weights, s_nodes, s_weights, t_nodes, t_weights,
-                                centre, scale, pad, axes)
-            block_into(gradient, velocity, grad, j, t[j], s, single)
-
-    return corrections
-
-
-_CORRECTIONS = serial_and_parallel(_correction_loop)
-"""_CORRECTIONS[parallel]: the compiled near-pair correction loop."""
-_NEAR_PAIRS_SERIAL, _CORRECTIONS_SERIAL = _NEAR_PAIRS[False], _CORRECTIONS[False]
-
-
-@njit(cache=True, error_model="numpy")
-def velocity_serial(x, f, exact, out, centroids, edges, center, reach, near_factor,
-                     polar_factor, limit2, points, packed, weights, q, corners, mid_points,
-                     mid_weights, correction_points, correction_weights, s_nodes, s_weights,
-                     t_nodes, t_weights, axes):
-    """SingleLayer.evaluate's velocity in double precision, serial, in one compiled call
-    (the swimmer's u^d, docs/model.md §7.4): the same steps and primitives in the same
-    order, so the same numbers to the last bit. x (M, 3) targets and f (Nh, 3) tractions,
-    checked by the caller, all coordinates below 2^50 (kernel scale 1); ``exact`` the
-    double kernel (flowviz.stokes.kernels.double_exact); out (M, 3) receives u. The other
-    arguments are SingleLayer._serial_plan's."""
-    m, nh = x.shape[0], f.shape[0]
-    pair_target, pair_element, ratio = _NEAR_PAIRS_SERIAL(x, centroids, edges, center, reach,
-                                                          near_factor)
-    polar = ratio < polar_factor
-    on_surface = _on_surface_loop(x, points, q, pair_target, pair_element, polar, limit2)
-    s = packed.copy()
-    _fill_forces(s, _element_sources(f, weights, q))
-    n_regular = m - np.count_nonzero(on_surface)
-    if n_regular == m:
-        serial_sum(x, s, out, exact)
-    else:  # targets on the surface take the rules of their far elements instead
-        regular = np.empty(n_regular, np.int64)
-        k = 0
-        for i in range(m):
-            if not on_surface[i]:
-                regular[k] = i
-                k += 1
-        u = np.empty((n_regular, 3))
-        serial_sum(x[regular], s, u, exact)
-        out[:] = 0.0
-        for k in range(n_regular):
-            out[regular[k]] = u[k]
-    if pair_target.size == 0:
-        return
-    by_element = _mid_by_element(pair_target, pair_element, polar, on_surface, m, nh)
-    if by_element.any():  # SingleLayer._add_mid_corrections
-        n_per = correction_weights.shape[1]
-        forces = np.empty((nh * n_per, 3))
-        for e in range(nh):
-            for k in range(n_per):
-                for a in range(3):
-                    forces[e * n_per + k, a] = correction_weights[e, k] * f[e, a]
-        b, packed_offsets = _pack_segments(correction_points, forces,
-                                           n_per * np.arange(nh + 1), _PAD_DOUBLE,
-                                           np.zeros(3), 1.0)
-        pairs = np.nonzero(by_element)[0]
-        u = np.zeros((pairs.size, 3))
-        serial_segments_sum(x[pair_target[pairs]], b, packed_offsets, pair_element[pairs], u,
-                            exact)
-        for k in range(pairs.size):
-            out[pair_target[pairs[k]]] += u[k]
-    starts = _group_starts(pair_target)  # SingleLayer._add_corrections
-    targets = pair_target[starts[:-1]]
-    t = x[targets]
-    velocity = np.empty((targets.size, 3))
-    _CORRECTIONS_SERIAL(False, x, t, targets, starts, pair_element, polar, by_element,
-                        on_surface, f, corners, points, weights, mid_points, mid_weights,
-                        s_nodes, s_weights, t_nodes, t_weights, np.zeros(3), 1.0, False,
-                        velocity, np.empty((0, 3, 3)), axes)
-    for k in range(targets.size):
-        out[targets[k]] += velocity[k]
 
 
 class SingleLayer:
@@ -364,7 +112,7 @@ class SingleLayer:
         rule, curved = head_rule_parts(rule)
         if curved and semi_axes is None:
             raise ValueError(f"rule = {rule + CURVED_SUFFIX!r} needs the ellipsoid's semi_axes")
-        self.vertices, self.triangles = _check_mesh(vertices, triangles)
+        self.vertices, self.triangles = check_mesh(vertices, triangles)
         self.rule = rule
         geometry = triangle_geometry(self.vertices, self.triangles)
         self.centroids = geometry["centroids"]
@@ -372,7 +120,7 @@ class SingleLayer:
         self.normals = geometry["normals"]
         self.edges = geometry["edges"]
         self.semi_axes = None if semi_axes is None else checks.semi_axes("semi_axes", semi_axes)
-        self._axes = _FLAT if semi_axes is None else np.array(self.semi_axes)
+        self._axes = FLAT if semi_axes is None else np.array(self.semi_axes)
         if semi_axes is not None:
             level = np.sum((self.vertices / self._axes) ** 2, axis=1)
             if np.abs(level - 1.0).max() > 1e-9:
@@ -421,6 +169,14 @@ class SingleLayer:
             ),
             shape=(3 * nh * q, 3 * nh),
         )
+        limit = near.on_surface * self._shortest_edge
+        #: the compiled single layer's arguments (flowviz.stokes.near_field)
+        self._plan = LayerPlan(
+            self.centroids, self.edges, self._center, self._reach, float(near.near_factor),
+            float(near.polar_factor), limit * limit, self.points, self._packed_points.packed,
+            self.weights, self._q, self._corners, self._mid_points, self._mid_weights,
+            self._correction_points, self._mid_correction[1])
+        self._rule = polar_rule(near.n_angular, near.n_radial, self._axes)
 
     @property
     def n_triangles(self) -> int:
@@ -429,7 +185,7 @@ class SingleLayer:
 
     def _near_pairs(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(target, element) pairs, sorted by target, with D < NEAR_FACTOR h; and D / h."""
-        kernel = _NEAR_PAIRS[x.shape[0] >= PARALLEL_MIN_TARGETS]
+        kernel = NEAR_PAIRS[x.shape[0] >= PARALLEL_MIN_TARGETS]
         return kernel(x, self.centroids, self.edges, self._center, self._reach,
                       self.near.near_factor)
 
@@ -438,8 +194,7 @@ class SingleLayer:
         blocks = np.empty((pair_target.shape[0], 3, 3))
         polar = ratio < self.near.polar_factor
         pt, pe = pair_target[polar], pair_element[polar]
-        pts, wts, offsets = _rules(x, self._corners, pt, pe, self.near.n_angular,
-                                   self.near.n_radial, self._axes)
+        pts, wts, offsets = pair_rules(x, self._corners, pt, pe, self._rule)
         blocks[polar] = _pair_blocks(x, pt, pts, wts, offsets)
         mid = ~polar
         if np.any(mid):
@@ -479,18 +234,18 @@ class SingleLayer:
         The single layer of paper Eq. (eq:discrBI) for piecewise-constant tractions
         f (Nh, 3), no 1/(8 pi mu) factor (docs/model.md sections 2, 3.5 and 11.2):
         an (M, 3) array, or with ``gradient`` the (M, 3, 3) array [i, a, b] =
-        d u_a / d x_b (flowviz.stokes.kernels.stokeslet_gradient_sum). Targets may lie
+        d u_a / d x_b (flowviz.stokes.sums.stokeslet_gradient_sum). Targets may lie
         anywhere: on the surface (centroids, edges, vertices such as the junction
         pole), close to it, or far. It equals ``matrix(targets) @ f`` to round-off.
 
         Evaluation by corrections: the regular rule over all elements at all targets
-        (one kernel call, ``parallel`` and ``precision`` as in flowviz.stokes.kernels);
+        (one kernel call, ``parallel`` and ``precision`` as in flowviz.stokes.sums);
         then for every near pair (D < NEAR_FACTOR h) its rule (MID_RULE, or the
         polar-sinh rule for D < POLAR_FACTOR h) minus its regular rule, each near
-        target's sources built and summed in cache (_target_sources, one loop over
-        the near targets, _CORRECTIONS); MID_RULE pairs go element by element
+        target's sources built and summed in cache (one loop over the near targets,
+        flowviz.stokes.near_field.CORRECTIONS); MID_RULE pairs go element by element
         instead (every pair summing over its element's shared correction sources,
-        one segmented call, flowviz.stokes.kernels.stokeslet_sum_segments) when fewer
+        one segmented call, flowviz.stokes.sums.stokeslet_sum_segments) when fewer
         elements than targets have them (many targets, as on flowviz grids). A
         target within ON_SURFACE times the
         shortest edge of a regular quadrature point (on the surface), where the
@@ -510,7 +265,7 @@ class SingleLayer:
         checks.boolean("gradient", gradient)
         checks.precision(precision)
         checks.boolean("parallel", parallel)
-        if not (gradient or parallel) and precision == "double" and _abs_max(x) <= EXTENT_MAX:
+        if not (gradient or parallel) and precision == "double" and abs_max(x) <= EXTENT_MAX:
             out = np.empty((x.shape[0], 3))
             velocity_serial(x, f, double_exact(), out, *self.serial_plan())
             return out
@@ -522,7 +277,7 @@ class SingleLayer:
         )
         pair_target, pair_element, ratio = self._near_pairs(x)
         on_surface = self._on_surface(x, pair_target, pair_element, ratio)
-        sources = _element_sources(f, self.weights, self._q)
+        sources = element_sources(f, self.weights, self._q)
 
         def regular_rule(xr):
             if gradient or precision != "double":
@@ -539,7 +294,7 @@ class SingleLayer:
         if pair_target.size == 0:
             return out
         polar = ratio < self.near.polar_factor
-        by_element = _mid_by_element(pair_target, pair_element, polar, on_surface,
+        by_element = mid_by_element(pair_target, pair_element, polar, on_surface,
                                      x.shape[0], self.n_triangles)
         if by_element.any():
             self._add_mid_corrections(x, f, pair_target[by_element], pair_element[by_element],
@@ -548,18 +303,11 @@ class SingleLayer:
                               gradient, precision, bool(parallel), out)
         return out
 
-    def serial_plan(self) -> tuple:
+    def serial_plan(self) -> tuple[LayerPlan, PolarRule]:
         """The mesh's arguments of the compiled serial velocity (velocity_serial, after
-        x, f, exact, out): geometry, packed regular points, rules, and the settings of
-        its NearRule."""
-        s_nodes, s_weights = _gauss(self.near.n_angular)
-        t_nodes, t_weights = _gauss(self.near.n_radial)
-        limit = self.near.on_surface * self._shortest_edge
-        return (self.centroids, self.edges, self._center, self._reach,
-                float(self.near.near_factor), float(self.near.polar_factor), limit * limit,
-                self.points, self._packed_points.packed, self.weights, self._q, self._corners,
-                self._mid_points, self._mid_weights, self._correction_points,
-                self._mid_correction[1], s_nodes, s_weights, t_nodes, t_weights, self._axes)
+        x, f, exact, out): its LayerPlan (geometry, packed regular points, rules and the
+        settings of its NearRule) and its PolarRule, built once with the layer."""
+        return self._plan, self._rule
 
     def __call__(self, targets, tractions, parallel: bool = True) -> np.ndarray:
         """The velocity u at targets (M, 3), an (M, 3) array: ``evaluate(targets, tractions)``."""
@@ -572,8 +320,8 @@ class SingleLayer:
         its centroid, so such a target is at D < POLAR_FACTOR h_e from it.
         """
         limit = self.near.on_surface * self._shortest_edge
-        return _on_surface_loop(x, self.points, self._q, pair_target, pair_element,
-                                ratio < self.near.polar_factor, limit * limit)
+        return on_surface_loop(x, self.points, self._q, pair_target, pair_element,
+                               ratio < self.near.polar_factor, limit * limit)
 
     def _add_mid_corrections(self, x, f, pair_target, pair_element, segments_kernel,
                              out) -> None:
@@ -591,108 +339,36 @@ class SingleLayer:
     def _add_corrections(self, x, f, pair_target, pair_element, polar, on_surface, skip,
                          gradient, precision, parallel, out) -> None:
         """Add the near-pair corrections of `evaluate`: each near target sums over its
-        own correction sources (_target_sources, generated and summed target by target
-        in one loop, _CORRECTIONS, so that no rule is stored); pairs ``skip`` are
+        own correction sources (flowviz.stokes.near_field, generated and summed target by target
+        in one loop, flowviz.stokes.near_field.CORRECTIONS, so that no rule is stored);
+        pairs ``skip`` are
         corrected by _add_mid_corrections."""
-        starts = _group_starts(pair_target)
+        starts = group_starts(pair_target)
         targets = pair_target[starts[:-1]]
         xs = x[targets]
         centre, scale = kernel_frame(xs, self.vertices, precision)
         t = (xs - centre) * scale
-        s_nodes, s_weights = _gauss(self.near.n_angular)
-        t_nodes, t_weights = _gauss(self.near.n_radial)
         velocity = np.empty((0 if gradient else targets.size, 3))
         grad = np.empty((targets.size if gradient else 0, 3, 3))
-        _CORRECTIONS[parallel](
-            precision == "single", x, t, targets, starts, pair_element, polar, skip, on_surface,
-            f, self._corners, self.points, self.weights, self._mid_points, self._mid_weights,
-            s_nodes, s_weights, t_nodes, t_weights, centre, scale, gradient, velocity, grad,
-            self._axes)
+        near = NearTargets(targets, starts, pair_element, polar, skip, on_surface)
+        CORRECTIONS[parallel](precision == "single", x, t, near, f, self._plan, self._rule,
+                              centre, scale, gradient, velocity, grad)
         corr = grad if gradient else velocity
         out[targets] += corr if scale == 1.0 else scale ** (2 if gradient else 1) * corr
 
-
-@njit(cache=True)
-def _mid_by_element(pair_target, pair_element, polar, on_surface, n_targets, n_elements):
-    """The MID_RULE pairs (not polar, target not on the surface) that SingleLayer.evaluate
-    corrects element by element: all of them if fewer elements than targets have such
-    pairs (many targets, as on flowviz grids), else none."""
-    mid = np.zeros(pair_target.shape[0], np.bool_)
-    seen_target = np.zeros(n_targets, np.bool_)
-    seen_element = np.zeros(n_elements, np.bool_)
-    targets = elements = 0
-    for p in range(pair_target.shape[0]):
-        i, e = pair_target[p], pair_element[p]
-        if polar[p] or on_surface[i]:
-            continue
-        mid[p] = True
-        if not seen_target[i]:
-            seen_target[i] = True
-            targets += 1
-        if not seen_element[e]:
-            seen_element[e] = True
-            elements += 1
-    if elements >= targets:
-        mid[:] = False
-    return mid
-
-
-@njit(cache=True)
-def _group_starts(ids):
-    """Starts of the runs of equal values in the sorted ``ids`` (P,), and P: the
-    (G + 1,) boundaries of its G groups (those of pairs sorted by target)."""
-    n = ids.shape[0]
-    starts = np.empty(n + 1, np.int64)
-    g = 0
-    for p in range(n):
-        if p == 0 or ids[p] != ids[p - 1]:
-            starts[g] = p
-            g += 1
-    starts[g] = n
-    return starts[: g + 1]
-
-
-@njit(cache=True)
-def _element_sources(f, weights, q):
-    """(Nh q, 3) point forces w_k f_e of the regular rule: element e's tractions f (Nh, 3)
-    times the weights of its q points (weights[q e : q (e + 1)])."""
-    sources = np.empty((weights.shape[0], 3))
-    for e in range(f.shape[0]):
-        for k in range(q * e, q * (e + 1)):
-            for a in range(3):
-                sources[k, a] = weights[k] * f[e, a]
-    return sources
-
-
-@njit(cache=True)
-def _on_surface_loop(x, points, q, pair_target, pair_element, polar, limit2):
-    """SingleLayer._on_surface: the targets of polar pairs with one of the q regular
-    points of their element (points[q e : q (e + 1)]) closer than sqrt(limit2)."""
-    on_surface = np.zeros(x.shape[0], dtype=np.bool_)
-    for p in range(pair_target.shape[0]):
-        i = pair_target[p]
-        if not polar[p] or on_surface[i]:
-            continue
-        for k in range(q * pair_element[p], q * (pair_element[p] + 1)):
-            d2 = ((x[i, 0] - points[k, 0]) ** 2 + (x[i, 1] - points[k, 1]) ** 2
-                  + (x[i, 2] - points[k, 2]) ** 2)
-            if d2 < limit2:
-                on_surface[i] = True
-                break
-    return on_surface
 
 
 def _pair_blocks(targets, pair_target, pts, wts, offsets) -> np.ndarray:
     """(P, 3, 3) blocks sum_k w_k G(x_p - y_k) over each pair's points offsets[p]:offsets[p+1].
 
     Pairs are sorted by target and every pair owns at least one point; the kernel
-    is flowviz.stokes.kernels.stokeslet_matrix, one call per target.
+    is flowviz.stokes.stokeslet.stokeslet_matrix, one call per target.
     """
     n_pairs = pair_target.shape[0]
     blocks = np.empty((n_pairs, 3, 3))
     if n_pairs == 0:
         return blocks
-    first = _group_starts(pair_target)
+    first = group_starts(pair_target)
     for lo, hi in itertools.pairwise(first):
         sl = slice(offsets[lo], offsets[hi])
         i = pair_target[lo]
@@ -718,3 +394,4 @@ def single_layer(targets, vertices, triangles, tractions, rule: str = HEAD_RULE,
     """
     return SingleLayer(vertices, triangles, rule, semi_axes)(targets, tractions,
                                                              parallel=parallel)
+

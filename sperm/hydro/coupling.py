@@ -22,14 +22,10 @@ import numpy as np
 from numba import njit
 
 from flowviz.runfile import checks
-from flowviz.stokes.kernels import (
-    PAD,
-    Sources3,
-    double_exact,
-    pack_sources,
-    serial_sum,
-    serial_sum3,
-)
+from flowviz.stokes.kernel_choice import double_exact
+from flowviz.stokes.pair_sums import PAD
+from flowviz.stokes.sums import Sources3
+from flowviz.stokes.target_loops import pack_sources, serial_sum, serial_sum3
 
 __all__ = [
     "JUNCTION_GAUSS",
@@ -303,7 +299,7 @@ class Junction(NamedTuple):
 def _traction_core(x, x0, R, f, motion, external, head, a_inv, mirror, exact):
     """:meth:`HeadCoupling.traction` in one compiled call: the body-frame sources of
     A_hf f_f (:meth:`JunctionRule.sources`), their Stokeslet sum at the collocation
-    points (flowviz.stokes.kernels.serial_sum, ``exact`` its double kernel; zero if not
+    points (flowviz.stokes.target_loops.serial_sum, ``exact`` its double kernel; zero if not
     ``head.nonlocal_``), the slip (:func:`_slip`, with the external incident flow
     ``external`` (Nh, 3), body frame) and the product with A_hh^-1 (``a_inv``, or its
     float32 copy; mirror-reduced by ``mirror``, the (B, keep, partner, sign, zero) of
@@ -325,7 +321,7 @@ def _traction_core(x, x0, R, f, motion, external, head, a_inv, mirror, exact):
 def _border_sums_core(x, x0, R, junction, panel_sigma, packed, exact):
     """:meth:`HeadCoupling.border_sums` (A_hf nonlocal) in one compiled call: the rule's
     points in the body frame and the three sums at the packed q_k sources
-    (flowviz.stokes.kernels.serial_sum3), (3, Nf + Q, 3)."""
+    (flowviz.stokes.target_loops.serial_sum3), (3, Nf + Q, 3)."""
     points = _rule_points(body_points(x, x0, R, junction), panel_sigma)
     out = np.zeros((3, points.shape[0], 3))
     serial_sum3(points, packed, out, exact)
@@ -451,7 +447,7 @@ class HeadCoupling:
 
         P_k(x_j) = sum_e G(x_j - x_e) q_k,e is the transpose of the flagellum-to-head
         operator A_hf applied to the functional rows q_k = w_k^T A_hh^-1: the three
-        sums at the same pairs in one pass (flowviz.stokes.kernels.stokeslet_sum3), at
+        sums at the same pairs in one pass (flowviz.stokes.sums.stokeslet_sum3), at
         the sources packed once (:attr:`q_sources`). R, x, x0 as in :meth:`border_weights`.
         """
         if not self.nonlocal_:

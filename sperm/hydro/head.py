@@ -6,7 +6,7 @@ vector f_j per element e_j (paper Eq. (27); docs/model.md section 3):
 
     sum_j A_ij f_j = w_i,     A_ij = int_{e_j} G(x_i - y) dS(y)   (3 x 3 blocks),
 
-where G is the Stokeslet without 1/(8 pi mu) (flowviz.stokes.kernels) and w the
+where G is the Stokeslet without 1/(8 pi mu) (flowviz.stokes.stokeslet) and w the
 velocity scaled as in docs/model.md Eq. (1.1): w = (Sp^4/xi_perp) u in the
 swimmer's units, w = 8 pi mu u in a resistance problem (section 3.1).
 

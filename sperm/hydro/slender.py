@@ -7,7 +7,7 @@ the fluid,
     L[f](s) = (1/xi_perp) n n.f + (1/xi_par) t t.f,
     K[f](s) = int_0^1 [ G(R) f(s') - (I + t t)(s) f(s) / |s - s'| ] ds',   R = x(s) - x(s'),
 
-where G(R) = (I + Rhat Rhat)/|R| is the Stokeslet of flowviz.stokes.kernels (the one
+where G(R) = (I + Rhat Rhat)/|R| is the Stokeslet of flowviz.stokes.stokeslet (the one
 implementation of the kernel, used here through serial_sum / stokeslet_matrix).
 
 Discretisation of K (docs/model.md §6.2). With sigma = s' - s the integrand is
@@ -36,14 +36,10 @@ import numpy as np
 from numba import njit
 
 from flowviz.runfile import checks
-from flowviz.stokes.kernels import (
-    EXTENT_MAX,
-    PAD,
-    double_exact,
-    pack_sources,
-    serial_sum,
-    stokeslet_matrix,
-)
+from flowviz.stokes.kernel_choice import double_exact
+from flowviz.stokes.pair_sums import PAD
+from flowviz.stokes.stokeslet import EXTENT_MAX, stokeslet_matrix
+from flowviz.stokes.target_loops import pack_sources, serial_sum
 from sperm import flagellum
 from sperm.params import Params
 
@@ -161,7 +157,7 @@ def _self_and_end_terms(phi, f, self_sum, w, d1w, k):
 def nonlocal_core(x, phi, f, w, self_sum, d1w, exact):
     """K[f] (Nf, 3) of :func:`nonlocal_operator` in one compiled call, arguments checked by
     the caller: the Stokeslet sum of the point forces w_j f_j at the grid points by the
-    serial kernel (flowviz.stokes.kernels.serial_sum, ``exact`` its double kernel; it
+    serial kernel (flowviz.stokes.target_loops.serial_sum, ``exact`` its double kernel; it
     skips j = i), then :func:`_self_and_end_terms`."""
     nf = x.shape[0]
     wf = np.empty((nf, 3))
@@ -186,7 +182,7 @@ def nonlocal_operator(x: np.ndarray, phi: np.ndarray, f: np.ndarray) -> np.ndarr
     x : (Nf, 3) centreline positions (sperm.flagellum.shape), below 2^50 in magnitude;
     phi : (Nf,) tangent angles (t and kappa = phi_s); f : (Nf, 3) force per length on
     the fluid. The Stokeslet part is the serial kernel of
-    flowviz.stokes.kernels.stokeslet_sum (serial_sum), which skips the coincident pair
+    flowviz.stokes.sums.stokeslet_sum (serial_sum), which skips the coincident pair
     j = i; one compiled call (:func:`nonlocal_core`).
     """
     phi = _check_phi(phi)
