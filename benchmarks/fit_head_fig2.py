@@ -37,6 +37,8 @@ import scipy.interpolate
 
 from sperm import Params
 from sperm.analysis import stability as st
+from sperm.analysis.head_spec import HeadSpec
+from sperm.analysis.linearised import LinearisedSwimmer
 
 ROOT = Path(__file__).resolve().parents[1]
 CSV = ROOT / "gallery" / "data" / "published_fig2.csv"
@@ -90,14 +92,14 @@ def load_published(path: Path = CSV) -> dict:
     return out
 
 
-def package_thresholds(sp_values, *, model=None, **head) -> list[st.Thresholds]:
-    """st.thresholds at each Sp with Params(**model) and the head keywords."""
+def package_thresholds(sp_values, head: HeadSpec, *, model=None) -> list[st.Thresholds]:
+    """st.thresholds at each Sp with Params(**model) and the head."""
     model = model or {}
     search = dict(SEARCH)
     if model.get("D", 0.0) > 0.0:
         search["n_cheb"] = 40  # motor boundary layers of width sqrt(D / k)
     return [
-        st.thresholds(Params(Sp=float(sp), mu_a=0.0, **model), **search, **head)
+        st.thresholds(Params(Sp=float(sp), mu_a=0.0, **model), head, **search)
         for sp in sp_values
     ]
 
@@ -155,8 +157,9 @@ def print_table(title: str, table: dict, published: dict) -> None:
     print("  (* extrapolated: the published curve ends before this Sp)")
 
 
-def head_of(a1: float, aspect: float = ASPECT) -> dict:
-    return {"head_semi_axes": (a1, a1 / aspect)}
+def head_of(a1: float, aspect: float = ASPECT, friction: str = "exact") -> HeadSpec:
+    """The free base with the head (a1, a1 / aspect, a1 / aspect)."""
+    return HeadSpec(semi_axes=(a1, a1 / aspect), friction=friction)
 
 
 def fit(published, sp_values, a1_grid, out) -> float:
@@ -164,7 +167,7 @@ def fit(published, sp_values, a1_grid, out) -> float:
     scores = {}
     for a1 in a1_grid:
         t0 = time.perf_counter()
-        table = errors(package_thresholds(sp_values, **head_of(a1)), published)
+        table = errors(package_thresholds(sp_values, head_of(a1)), published)
         scores[a1] = objective(table, [s for s in sp_values if s in SP_FIT])
         out["grid"][f"{a1:.4f}"] = {"objective": scores[a1], "table": table}
         print(f"a1 = {a1:.3f} (l_h = {2 * a1:.3f} L): RMS error {100 * scores[a1]:.2f} %  "
@@ -179,7 +182,7 @@ def fit(published, sp_values, a1_grid, out) -> float:
         if c2 > 0:
             best = float(np.clip(-c1 / (2 * c2), three[0], three[2]))
     best = round(best, 3)
-    table = errors(package_thresholds(SP_TABLE, **head_of(best)), published)
+    table = errors(package_thresholds(SP_TABLE, head_of(best)), published)
     out["best"] = {"a1": best, "a2": best / ASPECT, "l_h": 2 * best,
                    "objective": objective(table), "table": table}
     print_table(f"best: a1 = {best:.3f}, a2 = {best / ASPECT:.4f} (R_h = 2, l_h = "
@@ -190,9 +193,8 @@ def fit(published, sp_values, a1_grid, out) -> float:
 
 def panel_a(published, a1, out) -> None:
     """Dominant sigma at Sp = 8 against the digitised Fig. 2(a)."""
-    problem = st.LinearisedSwimmer(Params(Sp=8.0, mu_a=0.0), n_cheb=SEARCH["n_cheb"],
-                                   **head_of(a1))
-    t = problem.thresholds(SEARCH["mu_a_max"], SEARCH["n_scan"])
+    problem = LinearisedSwimmer(Params(Sp=8.0, mu_a=0.0), head_of(a1), SEARCH["n_cheb"])
+    t = st.thresholds(problem.params, problem.head, **SEARCH)
     rows = []
     for name in ("re", "im"):
         xy = published[name][::6]
@@ -235,16 +237,16 @@ def vary(published, a1, sp_values, out, quick=False) -> None:
         ("D = 1e-2", {"D": 1e-2}, head_of(a1)),
         ("R_h = 1 (same l_h)", {}, head_of(a1, 1.0)),
         ("R_h = 3 (same l_h)", {}, head_of(a1, 3.0)),
-        ("D^Omega of Eq. (A11)", {}, {**head_of(a1), "head_friction": "article"}),
-        ("clamped base", {}, {"base": "clamped"}),
-        ("sphere R = 0.05 (old default)", {}, {"head_radius": 0.05}),
+        ("D^Omega of Eq. (A11)", {}, head_of(a1, friction="article")),
+        ("clamped base", {}, HeadSpec("clamped")),
+        ("sphere R = 0.05 (old default)", {}, HeadSpec.sphere(0.05)),
     ]
     if quick:
         cases = [cases[i] for i in (0, 2, 7, 8, 9, 11)]
     out["vary"] = {}
     for name, model, head in cases:
         t0 = time.perf_counter()
-        table = errors(package_thresholds(sp_values, model=model, **head), published)
+        table = errors(package_thresholds(sp_values, head, model=model), published)
         obj = objective(table, [s for s in sp_values if s in SP_FIT])
         out["vary"][name] = {"objective": obj, "table": table}
         print_table(f"{name}: RMS error {100 * obj:.2f} % "

@@ -30,11 +30,12 @@ import numpy as np
 from _common import setup
 
 from sperm import Params
+from sperm.analysis.head_spec import HeadSpec
 from sperm.analysis.stability import stability, thresholds
 
 run = setup(__doc__)
 #: the R_h = 2 head fitted to the published Fig. 2, semi-axes in units of L
-HEAD = (0.16, 0.08)
+HEAD = HeadSpec(semi_axes=(0.16, 0.08))
 n_mu = 30 if run.tiny else 150
 sp_values = np.array([4.0, 8.0]) if run.tiny else np.arange(1.0, 12.01, 1.0)
 search = {"n_cheb": run.n_cheb, "mu_a_max": 25000.0, "n_scan": 20}
@@ -52,14 +53,14 @@ published = {key: np.array(value) for key, value in published.items()}
 # %%
 # (a) the dominant eigenvalue against mu_a at Sp = 8
 mu_a = np.linspace(100.0, 15000.0, n_mu)
-sigma = stability(8.0, mu_a, n_cheb=run.n_cheb, head_semi_axes=HEAD)
-at8 = thresholds(Params(Sp=8.0, mu_a=1.0), head_semi_axes=HEAD, **search)
+sigma = stability(8.0, mu_a, n_cheb=run.n_cheb, head=HEAD)
+at8 = thresholds(Params(Sp=8.0, mu_a=1.0), HEAD, **search)
 
 # %%
 # (b) the thresholds against Sp, with the fitted head and with a clamped base
-found = [thresholds(Params(Sp=float(sp), mu_a=1.0), head_semi_axes=HEAD, **search)
+found = [thresholds(Params(Sp=float(sp), mu_a=1.0), HEAD, **search)
          for sp in sp_values]
-clamped = [thresholds(Params(Sp=float(sp), mu_a=1.0), base="clamped", **search)
+clamped = [thresholds(Params(Sp=float(sp), mu_a=1.0), HeadSpec("clamped"), **search)
            for sp in sp_values]
 
 
@@ -84,7 +85,7 @@ for name, color in (("hopf_line", "C3"), ("second_line", "C2")):
     ax1.axvline(published[("a", name)][0, 0], color=color, ls=":", lw=1)
 ax1.set_xlabel(r"activity $\mu_a$")
 ax1.set_ylabel(r"dominant eigenvalue $\sigma$ / (1/$\tau_0$)")
-ax1.set_title(f"(a) Sp = 8, head ({HEAD[0]:g}, {HEAD[1]:g}) L")
+ax1.set_title("(a) Sp = 8, head ({:g}, {:g}) L".format(*HEAD.semi_axes))
 ax1.legend(fontsize=8)
 ax2.plot(sp_values, curve(found, "mua_hopf"), "o-", color="C3", label="Hopf (package)")
 ax2.plot(sp_values, curve(found, "mua_second"), "s-", color="C2", label="second (package)")

@@ -21,6 +21,8 @@ import scipy.optimize
 
 from sperm import ParameterError, Params
 from sperm.analysis import stability as st
+from sperm.analysis.head_spec import HEAD_RADIUS, HeadSpec, head_friction_factors
+from sperm.analysis.linearised import LinearisedSwimmer, chebyshev_collocation
 from sperm.cli import main
 from sperm.cli._args import parse_list
 
@@ -163,7 +165,7 @@ def nearest(values: np.ndarray, target: complex) -> complex:
 # -- collocation ------------------------------------------------------------
 def test_chebyshev_collocation_is_exact_on_polynomials():
     n = 12
-    s, d1, d2, w = st.chebyshev_collocation(n)
+    s, d1, d2, w = chebyshev_collocation(n)
     assert s[0] == 0.0
     assert s[-1] == pytest.approx(1.0, abs=1e-15)
     poly = np.polynomial.Polynomial([0.3, -1.0, 2.0, 0.5, -0.7, 1.1, 0.2, -0.4, 0.9, 0.1, -0.3])
@@ -180,7 +182,7 @@ def test_passive_beam_modes(base):
     """mu_a = mu = 0, no head: sigma = -b^4 / Sp^4 with the beam frequency equation."""
     sp = 6.0
     params = Params(D=0.0, Sp=sp, mu_a=0.0, mu=0.0)
-    sigma = st.spectrum(params, head_radius=0.0, base=base).sigma
+    sigma = st.spectrum(params, HeadSpec.sphere(0.0, base=base)).sigma
     for b in beam_roots(base, 3):
         exact = -(b**4) / sp**4
         assert nearest(sigma, exact) == pytest.approx(exact, rel=1e-8)
@@ -200,7 +202,7 @@ def test_passive_beam_modes(base):
 )
 def test_eigenvalues_match_exact_characteristic_equation(base, mu_a, radius):
     params = Params(D=0.0, Sp=7.0, mu_a=mu_a)
-    sigma = st.spectrum(params, head_radius=radius, base=base).sigma
+    sigma = st.spectrum(params, HeadSpec.sphere(radius, base=base)).sigma
     rate = params.eta + (1.0 - params.eta) * math.exp(params.fbar)
     # the motor relaxation sigma = -rate (end-point modes when D = 0) has no phi
     upper = sigma[(sigma.imag >= 0.0) & (np.abs(sigma + rate) > 1e-6)][:4]
@@ -211,11 +213,11 @@ def test_eigenvalues_match_exact_characteristic_equation(base, mu_a, radius):
 
 def test_exponential_convergence_in_collocation_points():
     params = Params(D=0.0, Sp=8.0, mu_a=4000.0)
-    top = st.spectrum(params, head_radius=st.HEAD_RADIUS, n_cheb=48).dominant
-    exact = CharacteristicEquation(params, "free", st.HEAD_RADIUS, top).root(top)
+    top = st.spectrum(params, HeadSpec.sphere(HEAD_RADIUS), n_cheb=48).dominant
+    exact = CharacteristicEquation(params, "free", HEAD_RADIUS, top).root(top)
     errors = {}
     for n in (8, 16, 24):
-        sigma, _ = st.LinearisedSwimmer(params, st.HEAD_RADIUS, n_cheb=n).eigenvalues()
+        sigma, _ = LinearisedSwimmer(params, HeadSpec.sphere(HEAD_RADIUS), n_cheb=n).eigenvalues()
         errors[n] = abs(nearest(sigma, exact) - exact) / abs(exact)
     # measured: 1.0e-3, 2.1e-8, 4.7e-12 (round-off floor ~1e-11)
     assert errors[16] < 1e-4 * errors[8]
@@ -236,7 +238,7 @@ def test_diffusive_motors_converge_exponentially():
     params = Params(Sp=8.0, mu_a=3000.0, D=1e-2)
     ref = st.dominant_eigenvalue(params, n_cheb=64)
     err = {
-        n: abs(st.LinearisedSwimmer(params, n_cheb=n).eigenvalues()[0][0] - ref) for n in (12, 24)
+        n: abs(LinearisedSwimmer(params, n_cheb=n).eigenvalues()[0][0] - ref) for n in (12, 24)
     }
     assert err[24] < 1e-3 * err[12]
     assert err[24] < 1e-7 * abs(ref)
@@ -245,7 +247,8 @@ def test_diffusive_motors_converge_exponentially():
 # -- the neutral mode -------------------------------------------------------
 @pytest.mark.parametrize(("base", "radius"), [("free", 0.05), ("hinged", 0.0)])
 def test_neutral_rigid_rotation_is_recognised_and_excluded(base, radius):
-    problem = st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), radius, base)
+    head = HeadSpec.sphere(radius, base=base)
+    problem = LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), head)
     assert problem.has_neutral_mode
     a, b = problem.pencil()
     q0 = problem.rigid_rotation()
@@ -259,12 +262,12 @@ def test_neutral_rigid_rotation_is_recognised_and_excluded(base, radius):
     assert np.min(np.abs(deflated)) > 0.1
     for value in deflated[:10]:
         assert nearest(full, value) == pytest.approx(value, rel=1e-8)
-    clamped = st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), base="clamped")
+    clamped = LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=2000.0), HeadSpec("clamped"))
     assert not clamped.has_neutral_mode
 
 
 def test_mode_shapes_solve_the_pencil():
-    problem = st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=3000.0))
+    problem = LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=3000.0))
     result = problem.spectrum(modes=True)
     assert result.modes.shape == (problem.n, result.sigma.size)
     assert np.max(np.abs(result.modes[:, 0])) == pytest.approx(1.0)
@@ -283,7 +286,7 @@ def test_thresholds_are_sign_changes_and_grow_with_Sp():
              for sp in (4.0, 8.0, 12.0)]
     for t in found:
         params = Params(D=0.0, Sp=t.Sp, mu_a=0.0)
-        problem = st.LinearisedSwimmer(params)
+        problem = LinearisedSwimmer(params)
         assert (
             problem.dominant(0.99 * t.mua_hopf).real
             < 0.0
@@ -302,15 +305,15 @@ def test_thresholds_are_sign_changes_and_grow_with_Sp():
 
 def test_hopf_threshold_matches_exact_characteristic_equation():
     params = Params(D=0.0, Sp=8.0, mu_a=0.0)
-    mua, omega = st.hopf_threshold(params, head_radius=st.HEAD_RADIUS)
+    mua, omega = st.hopf_threshold(params, HeadSpec.sphere(HEAD_RADIUS))
 
     def residual(x):
-        eq = CharacteristicEquation(params.replace(mu_a=x[0]), "free", st.HEAD_RADIUS, 1j * x[1])
+        eq = CharacteristicEquation(params.replace(mu_a=x[0]), "free", HEAD_RADIUS, 1j * x[1])
         eq.m_ref = reference.m_ref
         d = np.linalg.det(eq.matrix(1j * x[1]))
         return [d.real, d.imag]
 
-    reference = CharacteristicEquation(params.replace(mu_a=mua), "free", st.HEAD_RADIUS, 1j * omega)
+    reference = CharacteristicEquation(params.replace(mu_a=mua), "free", HEAD_RADIUS, 1j * omega)
     exact = scipy.optimize.fsolve(residual, [mua, omega], xtol=1e-13)
     assert mua == pytest.approx(exact[0], rel=1e-8)
     assert omega == pytest.approx(exact[1], rel=1e-8)
@@ -332,16 +335,17 @@ def test_stability_convenience_broadcasts():
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("build", "name"),
     [
-        ({"head_radius": -0.1}, "head_radius"),
-        ({"base": "wobbly"}, "base"),
-        ({"n_cheb": 3}, "n_cheb"),
+        (lambda p: LinearisedSwimmer(p, HeadSpec.sphere(-0.1)), "head_radius"),
+        (lambda p: LinearisedSwimmer(p, HeadSpec("wobbly")), "base"),
+        (lambda p: LinearisedSwimmer(p, n_cheb=3), "n_cheb"),
+        (lambda p: LinearisedSwimmer(p, (0.1, 0.05)), "head"),
     ],
 )
-def test_bad_input_raises(kwargs, name):
+def test_bad_input_raises(build, name):
     with pytest.raises(ParameterError, match=name):
-        st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=1.0), **kwargs)
+        build(Params(D=0.0, Sp=8.0, mu_a=1.0))
 
 
 # -- the spheroidal head (article Appendix, Eqs. (A7)-(A11)) ---------------
@@ -356,7 +360,7 @@ def test_head_friction_is_the_exact_prolate_spheroid_and_eq_a10(aspect):
 
     a1 = 0.16
     a2 = a1 / aspect
-    d_n, d_omega = st.head_friction_factors(a1, a2)
+    d_n, d_omega = head_friction_factors(a1, a2)
     exact = prolate_spheroid_resistance(a1, a2)
     assert d_n == pytest.approx(exact.transverse_force / (6.0 * math.pi * a1), rel=1e-14)
     assert d_omega == pytest.approx(exact.transverse_torque / (8.0 * math.pi * a1**3), rel=1e-14)
@@ -368,14 +372,14 @@ def test_head_friction_is_the_exact_prolate_spheroid_and_eq_a10(aspect):
         assert d_n == pytest.approx(article_a10(aspect), rel=1e-12)
     # the article's rotational factor (A11), (3 R^2 + 5 R + 2) / (10 R^3), is offered as an
     # option; it is not the exact resistance (0.300 vs 0.376 at R_h = 2)
-    _, d_article = st.head_friction_factors(a1, a2, "article")
+    _, d_article = head_friction_factors(a1, a2, "article")
     assert d_article == pytest.approx((3 * aspect**2 + 5 * aspect + 2) / (10 * aspect**3))
     if aspect == 2.0:
         assert d_article == pytest.approx(0.3)
         assert d_omega == pytest.approx(0.37623, abs=1e-5)
     # the drag entering the boundary rows, Eqs. (A7), (A8)
     params = Params(D=0.0, Sp=6.0, mu_a=0.0)
-    zeta_t, zeta_r = st.LinearisedSwimmer(params, head_semi_axes=(a1, a2)).head_drag()
+    zeta_t, zeta_r = LinearisedSwimmer(params, HeadSpec(semi_axes=(a1, a2))).head_drag()
     sp4 = params.Sp**4 / params.xi_perp
     assert zeta_t == pytest.approx(3.0 * a1 * sp4 * y_a / 4.0, rel=1e-9)
     assert zeta_r == pytest.approx(a1**3 * sp4 * y_c, rel=1e-9)
@@ -391,7 +395,7 @@ def test_head_friction_is_the_exact_prolate_spheroid_and_eq_a10(aspect):
 )
 def test_spheroid_eigenvalues_match_exact_characteristic_equation(mu_a, axes, friction):
     params = Params(D=0.0, Sp=7.0, mu_a=mu_a)
-    sigma = st.spectrum(params, head_semi_axes=axes, head_friction=friction).sigma
+    sigma = st.spectrum(params, HeadSpec(semi_axes=axes, friction=friction)).sigma
     rate = params.eta + (1.0 - params.eta) * math.exp(params.fbar)
     upper = sigma[(sigma.imag >= 0.0) & (np.abs(sigma + rate) > 1e-6)][:4]
     for value in upper:
@@ -402,12 +406,12 @@ def test_spheroid_eigenvalues_match_exact_characteristic_equation(mu_a, axes, fr
 
 def test_sphere_is_the_equal_axes_spheroid():
     params = Params(D=0.0, Sp=8.0, mu_a=4000.0)
-    sphere = st.spectrum(params, head_radius=0.05).sigma
+    sphere = st.spectrum(params, HeadSpec.sphere(0.05)).sigma
     for axes in ((0.05, 0.05), (0.05, 0.05, 0.05)):
-        spheroid = st.spectrum(params, head_semi_axes=axes).sigma
+        spheroid = st.spectrum(params, HeadSpec(semi_axes=axes)).sigma
         assert np.array_equal(spheroid, sphere)
     # the former default sphere's thresholds (docs/model.md §9.5, Sp = 8)
-    found = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), head_semi_axes=(0.05, 0.05))
+    found = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), HeadSpec(semi_axes=(0.05, 0.05)))
     assert found.mua_hopf == pytest.approx(1637.2, abs=0.1)
     assert found.mua_second == pytest.approx(7429.0, abs=0.1)
     assert found.omega_hopf == pytest.approx(4.576, abs=1e-3)
@@ -415,19 +419,19 @@ def test_sphere_is_the_equal_axes_spheroid():
 
 def test_default_head_is_the_swimmers():
     params = Params(D=0.0, Sp=8.0, mu_a=3000.0)
-    assert st.LinearisedSwimmer(params).head_semi_axes == params.head_semi_axes[:2]
+    assert LinearisedSwimmer(params).head.semi_axes == params.head_semi_axes[:2]
     other = params.replace(head_semi_axes=(0.2, 0.1, 0.1))
-    assert st.LinearisedSwimmer(other).head_semi_axes == (0.2, 0.1)
-    assert st.dominant_eigenvalue(other) == st.dominant_eigenvalue(
-        params, head_semi_axes=(0.2, 0.1)
-    )
+    assert LinearisedSwimmer(other).head.semi_axes == (0.2, 0.1)
+    same = st.dominant_eigenvalue(params, HeadSpec(semi_axes=(0.2, 0.1)))
+    assert st.dominant_eigenvalue(other) == same
 
 
 def test_large_head_approaches_the_clamped_base():
-    clamped = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), base="clamped", **FAST)
+    clamped = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), HeadSpec("clamped"), **FAST)
     gaps = []
     for a1 in (0.1, 0.5, 2.0, 8.0):
-        t = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), head_semi_axes=(a1, a1 / 2.0), **FAST)
+        head = HeadSpec(semi_axes=(a1, a1 / 2.0))
+        t = st.thresholds(Params(D=0.0, Sp=8.0, mu_a=0.0), head, **FAST)
         gaps.append(
             max(
                 abs(t.mua_hopf / clamped.mua_hopf - 1.0),
@@ -451,6 +455,7 @@ def test_large_head_approaches_the_clamped_base():
             None,
             marks=pytest.mark.xfail(
                 strict=False,
+                raises=AssertionError,
                 reason="measured Hopf 6.1e3 at Sp = 12 with the fitted head (-30 %); no head "
                 "size reaches it: the clamped limit is 6.0e3 (docs/model.md §9.8)",
             ),
@@ -460,7 +465,7 @@ def test_large_head_approaches_the_clamped_base():
 def test_published_fig2_thresholds_at_the_fitted_head(sp, hopf, second):
     """Li et al. (2023), Fig. 2: Hopf near 3.3e3 and second near 1.1e4 at Sp = 8 (Fig. 2a);
     onset near 8.5e3 at Sp = 12 (Fig. 2b); R_h = 2 head of FIG2_HEAD."""
-    t = st.thresholds(Params(D=0.0, Sp=sp, mu_a=0.0), head_semi_axes=FIG2_HEAD, **FAST)
+    t = st.thresholds(Params(D=0.0, Sp=sp, mu_a=0.0), HeadSpec(semi_axes=FIG2_HEAD), **FAST)
     assert t.mua_hopf == pytest.approx(hopf, rel=0.10)
     if second is not None:
         assert t.mua_second == pytest.approx(second, rel=0.10)
@@ -469,19 +474,19 @@ def test_published_fig2_thresholds_at_the_fitted_head(sp, hopf, second):
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        ({"head_semi_axes": (0.05, 0.1)}, "head_semi_axes"),
-        ({"head_semi_axes": (0.1, -0.05)}, "head_semi_axes"),
-        ({"head_semi_axes": (0.1,)}, "head_semi_axes"),
-        ({"head_semi_axes": (0.1, 0.05, 0.04)}, "head_semi_axes"),
-        ({"head_semi_axes": (20.0, 5.0)}, "head_semi_axes"),
-        ({"head_semi_axes": "big"}, "head_semi_axes"),
-        ({"head_semi_axes": (0.1, 0.05), "head_radius": 0.05}, "head_radius"),
-        ({"head_friction": "guess"}, "head_friction"),
+        ({"semi_axes": (0.05, 0.1)}, "head_semi_axes"),
+        ({"semi_axes": (0.1, -0.05)}, "head_semi_axes"),
+        ({"semi_axes": (0.1, 0.0)}, "head_semi_axes"),
+        ({"semi_axes": (0.1,)}, "head_semi_axes"),
+        ({"semi_axes": (0.1, 0.05, 0.04)}, "head_semi_axes"),
+        ({"semi_axes": (20.0, 5.0)}, "head_semi_axes"),
+        ({"semi_axes": "big"}, "head_semi_axes"),
+        ({"friction": "guess"}, "head_friction"),
     ],
 )
 def test_bad_head_raises(kwargs, name):
     with pytest.raises(ParameterError, match=name):
-        st.LinearisedSwimmer(Params(D=0.0, Sp=8.0, mu_a=1.0), **kwargs)
+        HeadSpec(**kwargs)
 
 
 # -- command line -----------------------------------------------------------
@@ -512,7 +517,7 @@ def test_cli_thresholds_json_and_table(capsys):
     assert main([*args, "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [set(r) for r in rows] == [{"Sp", "mua_hopf", "mua_second", "omega_hopf"}] * 2
-    expected = st.thresholds(Params(Sp=8.0, mu_a=0.0), base="clamped", mu_a_max=20000.0)
+    expected = st.thresholds(Params(Sp=8.0, mu_a=0.0), HeadSpec("clamped"), mu_a_max=20000.0)
     assert rows[1] == expected.to_dict()
     assert main(["stability", "--thresholds", "--Sp", "2", "--mu-a-max", "100"]) == 0
     table = capsys.readouterr().out.splitlines()
@@ -543,11 +548,11 @@ def test_cli_head_semi_axes(capsys):
     args = ["stability", "--Sp", "8", "--mu-a", "3000", "--json"]
     assert main([*args, "--head-semi-axes", "0.16,0.08"]) == 0
     row = json.loads(capsys.readouterr().out)[0]
-    value = st.dominant_eigenvalue(Params(Sp=8.0, mu_a=3000.0), head_semi_axes=(0.16, 0.08))
+    value = st.dominant_eigenvalue(Params(Sp=8.0, mu_a=3000.0), HeadSpec(semi_axes=(0.16, 0.08)))
     assert complex(row["sigma_real"], row["sigma_imag"]) == value
     assert main([*args, "--head-radius", "0.05"]) == 0
     row = json.loads(capsys.readouterr().out)[0]
-    value = st.dominant_eigenvalue(Params(Sp=8.0, mu_a=3000.0), head_radius=0.05)
+    value = st.dominant_eigenvalue(Params(Sp=8.0, mu_a=3000.0), HeadSpec.sphere(0.05))
     assert complex(row["sigma_real"], row["sigma_imag"]) == value
     assert main([*args]) == 0  # default: the swimmer's head
     row = json.loads(capsys.readouterr().out)[0]

@@ -23,6 +23,7 @@ from flowviz.runfile.contract import check_run, rotation_z
 from flowviz.stokes.mesh import project_onto_spheroid
 from sperm import Params
 from sperm.analysis import analyze_run
+from sperm.analysis.head_spec import HeadSpec
 from sperm.analysis.stability import dominant_eigenvalue, hopf_threshold
 
 # -- 1. linear stability vs the nonlinear run (paper section III A) ---------------------------
@@ -57,7 +58,7 @@ def pencil_eigenvalues(t: np.ndarray, y: np.ndarray, order: int = PENCIL_ORDER) 
 def threshold(request):
     """(base, mua_hopf, omega_hopf) of the straight swimmer with a sphere head of R_SPHERE."""
     base = request.param
-    mua, omega = hopf_threshold(LINEAR, head_radius=R_SPHERE, base=base)
+    mua, omega = hopf_threshold(LINEAR, HeadSpec.sphere(R_SPHERE, base=base))
     return base, mua, omega
 
 
@@ -79,7 +80,7 @@ def test_nonlinear_run_decays_below_and_grows_above_the_hopf_threshold(threshold
     bend = ds.phi.values[:, -1] - ds.phi.values[:, 0]
     fitted = pencil_eigenvalues(t[late], bend[late])[0]
     growth, omega = fitted.real, abs(fitted.imag)
-    sigma = dominant_eigenvalue(p, head_radius=R_SPHERE, base=base)
+    sigma = dominant_eigenvalue(p, HeadSpec.sphere(R_SPHERE, base=base))
     assert np.sign(growth) == np.sign(factor - 1.0) == np.sign(sigma.real)
     assert abs(omega - sigma.imag) < 0.01 * sigma.imag, (omega, sigma)
     assert abs(growth - sigma.real) < 0.1 * abs(sigma.real), (growth, sigma)

@@ -16,6 +16,8 @@ import argparse
 import json
 
 from sperm.analysis import stability as linear
+from sperm.analysis.head_spec import HEAD_SIZE_MAX, HeadSpec
+from sperm.analysis.linearised import N_CHEB, LinearisedSwimmer
 from sperm.cli._args import parse_float, parse_list
 from sperm.params import ParameterError, Params
 
@@ -61,7 +63,7 @@ def add_parser(subparsers) -> None:
         dest="head_semi_axes",
         default=None,
         help="prolate spheroidal head a1,a2[,a2] in units of L, 0 < a2 <= a1 <= "
-        f"{linear.HEAD_SIZE_MAX:g}, attached at its pole (default Params.head_semi_axes "
+        f"{HEAD_SIZE_MAX:g}, attached at its pole (default Params.head_semi_axes "
         f"= {','.join(f'{a:g}' for a in Params(Sp=1.0, mu_a=0.0).head_semi_axes)})",
     )
     p.add_argument(
@@ -75,8 +77,8 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--n-cheb",
         dest="n_cheb",
-        default=str(linear.N_CHEB),
-        help=f"Chebyshev collocation points (default {linear.N_CHEB})",
+        default=str(N_CHEB),
+        help=f"Chebyshev collocation points (default {N_CHEB})",
     )
     for flag, field in _MODEL_OPTIONS:
         p.add_argument(flag, dest=field, default=None, help=f"model parameter {field} (Params)")
@@ -91,6 +93,23 @@ def _integer(text: str, name: str) -> int:
     return int(value)
 
 
+def _head(args: argparse.Namespace) -> HeadSpec:
+    """The HeadSpec of --base, --head-radius, --head-semi-axes and --head-friction."""
+    if args.head_radius is not None:
+        if args.head_semi_axes is not None:
+            raise ParameterError("give --head-radius (a sphere) or --head-semi-axes, not both")
+        radius = parse_float(args.head_radius, "--head-radius")
+        return HeadSpec.sphere(radius, base=args.base, friction=args.head_friction)
+    axes = None
+    if args.head_semi_axes is not None:
+        axes = parse_list(args.head_semi_axes, "--head-semi-axes")
+        if len(axes) not in (2, 3):
+            raise ParameterError(
+                f"--head-semi-axes: {args.head_semi_axes!r} must be a1,a2 or a1,a2,a2"
+            )
+    return HeadSpec(args.base, axes, args.head_friction)
+
+
 def run(args: argparse.Namespace) -> int:
     """Compute and print the dominant eigenvalues or the thresholds."""
     sp_values = parse_list(args.Sp, "--Sp")
@@ -99,18 +118,7 @@ def run(args: argparse.Namespace) -> int:
         for flag, field in _MODEL_OPTIONS
         if getattr(args, field) is not None
     }
-    head = {"head_friction": args.head_friction}
-    if args.head_radius is not None:
-        if args.head_semi_axes is not None:
-            raise ParameterError("give --head-radius (a sphere) or --head-semi-axes, not both")
-        head["head_radius"] = parse_float(args.head_radius, "--head-radius")
-    if args.head_semi_axes is not None:
-        axes = parse_list(args.head_semi_axes, "--head-semi-axes")
-        if len(axes) not in (2, 3):
-            raise ParameterError(
-                f"--head-semi-axes: {args.head_semi_axes!r} must be a1,a2 or a1,a2,a2"
-            )
-        head["head_semi_axes"] = tuple(axes)
+    head = _head(args)
     n_cheb = _integer(args.n_cheb, "--n-cheb")
     if args.thresholds:
         if args.mu_a is not None:
@@ -118,11 +126,7 @@ def run(args: argparse.Namespace) -> int:
         mu_a_max = parse_float(args.mu_a_max, "--mu-a-max")
         rows = [
             linear.thresholds(
-                Params(Sp=sp, mu_a=0.0, **model),
-                base=args.base,
-                n_cheb=n_cheb,
-                mu_a_max=mu_a_max,
-                **head,
+                Params(Sp=sp, mu_a=0.0, **model), head, n_cheb, mu_a_max
             ).to_dict()
             for sp in sp_values
         ]
@@ -133,9 +137,7 @@ def run(args: argparse.Namespace) -> int:
         mu_values = parse_list(args.mu_a, "--mu-a")
         rows = []
         for sp in sp_values:
-            problem = linear.LinearisedSwimmer(
-                Params(Sp=sp, mu_a=mu_values[0], **model), base=args.base, n_cheb=n_cheb, **head
-            )
+            problem = LinearisedSwimmer(Params(Sp=sp, mu_a=mu_values[0], **model), head, n_cheb)
             for mu_a in mu_values:
                 sigma = problem.dominant(mu_a)
                 rows.append(
