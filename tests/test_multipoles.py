@@ -7,9 +7,11 @@ field equal to the beat-mean stresslet's point-dipole field."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
+import scipy.integrate
 import xarray as xr
 from runfiles import run_dataset, straight_filament, tip_forces_run, trapezoid_weights
 
@@ -20,7 +22,6 @@ from flowviz.grids import comoving_frame
 from flowviz.moments import (
     dipole_velocity,
     lab_moments,
-    multipole_summary,
     multipoles,
     parts,
     pusher_fraction,
@@ -29,6 +30,7 @@ from flowviz.moments import (
 from flowviz.runfile.contract import RunFileError, rotation_z
 from flowviz.stokes.kernels import stokeslet_sum
 from flowviz.stokes.quadrature import element_quadrature
+from flowviz.stokes.rules import CURVED_HEAD_RULE
 
 EPSILON = 0.005
 AXES = (0.0625, 0.0375, 0.0375)
@@ -39,19 +41,22 @@ def _with_epsilon(ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
-def _point_forces_run(points, forces, nf: int = 101, angle: float = 0.3) -> xr.Dataset:
+def _point_forces_run(points, forces, nf: int = 101, angle: float = 0.3,
+                      times=(0.0,)) -> xr.Dataset:
     """A headless straight filament (from the origin at ``angle``) with point forces
-    ``forces`` at the grid indices ``points``; stored as f = F / s_weight."""
+    ``forces`` at the grid indices ``points``; stored as f = F / s_weight. With several
+    ``times`` each force is a sequence over them (nt, 3)."""
     s, x = straight_filament(nf, angle=angle)
     w = trapezoid_weights(s)
-    f = np.zeros((nf, 3))
+    nt = len(times)
+    f = np.zeros((nt, nf, 3))
     for k, force in zip(points, forces, strict=True):
-        f[k] += np.asarray(force, dtype=float) / w[k]
-    return _with_epsilon(run_dataset([0.0], s, x[None], f[None], base="clamped",
-                                     head_center=np.zeros((1, 3)), head_angle=np.zeros(1),
-                                     head_vertices=np.zeros((0, 3)),
+        f[:, k] += np.broadcast_to(np.asarray(force, dtype=float), (nt, 3)) / w[k]
+    return _with_epsilon(run_dataset(times, s, np.repeat(x[None], nt, axis=0), f,
+                                     base="clamped", head_center=np.zeros((nt, 3)),
+                                     head_angle=np.zeros(nt), head_vertices=np.zeros((0, 3)),
                                      head_triangles=np.zeros((0, 3), dtype=np.int32),
-                                     f_head=np.zeros((1, 0, 3))))
+                                     f_head=np.zeros((nt, 0, 3))))
 
 
 def test_public_name_is_the_function():
@@ -167,6 +172,65 @@ def test_head_moments_and_rotation():
     np.testing.assert_allclose(m1["K"][0], quad, atol=1e-13)
 
 
+def _spheroid_quadratic_moments(a1: float, a2: float) -> tuple[float, float, float]:
+    """Surface area S, int x^2 dS and int y^2 dS of the spheroid (a1, a2, a2), centred:
+    the surface of revolution x = a1 cos t, rho = a2 sin t, dS = 2 pi rho |d(x, rho)/dt| dt,
+    integrated by scipy.integrate.quad (y^2 averages rho^2 / 2 over a circle)."""
+    def ds(t):
+        return 2 * math.pi * a2 * math.sin(t) * math.hypot(a1 * math.sin(t), a2 * math.cos(t))
+
+    def quad(g):
+        return scipy.integrate.quad(lambda t: g(t) * ds(t), 0.0, math.pi, epsrel=1e-13)[0]
+
+    return (quad(lambda t: 1.0), quad(lambda t: (a1 * math.cos(t)) ** 2),
+            quad(lambda t: 0.5 * (a2 * math.sin(t)) ** 2))
+
+
+def test_curved_head_moments_of_a_constant_traction_are_the_spheroids():
+    """The swimmer's curved head rule (elements on the spheroid): a constant traction f0
+    on the head alone (no force on the flagellum) has F = f0 S, D = f0 (c - x_c) S and
+    K_ijk = f0_i [M2_jk + S d_j d_k] (d = c - x_c), with S the spheroid's area, M2 =
+    R diag(int x^2, int y^2, int y^2) R^T its second moment about its centre c and
+    x_c weighted by the exact volume 4 pi a1 a2^2 / 3 (quad over the surface of revolution;
+    the area also in the prolate spheroid's closed form). Measured: relative errors
+    2.4e-5 (F), 2e-5 (K), 2.5e-6 L (x_c) at 80 elements and 3.6e-7, 3.4e-7, 4e-8 at 320
+    (the flat rule of the same meshes: 7 % and 2 % in F)."""
+    from flowviz.stokes.mesh import spheroid_mesh
+
+    a1, a2 = AXES[0], AXES[1]
+    area, ixx, iyy = _spheroid_quadratic_moments(a1, a2)
+    ecc = math.sqrt(1.0 - (a2 / a1) ** 2)
+    assert area == pytest.approx(2 * math.pi * a2**2 * (1 + a1 / (a2 * ecc) * math.asin(ecc)),
+                                 rel=1e-13)
+    angle, center, f0 = 0.4, np.array([0.3, -0.2, 0.0]), np.array([0.7, -0.4, 1.1])
+    rot = rotation_z(angle)
+    errors = {}
+    for nh in (80, 320):
+        verts, tri = spheroid_mesh(AXES, nh)
+        s, x = straight_filament(41, origin=center + rot @ [a1, 0.0, 0.0], angle=angle)
+        ds = _with_epsilon(run_dataset(
+            [0.0], s, x[None], np.zeros((1, s.size, 3)), head_center=center[None],
+            head_angle=[angle], head_vertices=verts, head_triangles=tri,
+            f_head=np.tile(f0, (1, tri.shape[0], 1)), head_rule=CURVED_HEAD_RULE,
+            head_semi_axes=AXES))
+        m = lab_moments(ds)
+        v_head, v_flag = 4.0 / 3.0 * math.pi * a1 * a2**2, math.pi * EPSILON**2
+        xc = (v_head * center + v_flag * 0.5 * (x[0] + x[-1])) / (v_head + v_flag)
+        d = center - xc
+        m2 = rot @ np.diag([ixx, iyy, iyy]) @ rot.T
+        exact_k = np.einsum("i,jk->ijk", f0, m2 + area * np.outer(d, d))
+        errors[nh] = (np.abs(m["F"][0] / (f0 * area) - 1).max(),
+                      np.abs(m["K"][0] - exact_k).max() / np.abs(exact_k).max(),
+                      np.abs(m["x_c"][0] - xc).max())
+        exact_d = area * np.outer(f0, d)
+        assert np.abs(m["D"][0] - exact_d).max() < 1e-4 * np.abs(exact_d).max()
+    assert max(errors[80][:2]) < 1e-4, errors
+    assert errors[80][2] < 1e-5, errors
+    # converging at the rule's order: the error falls by > 30 for 4 x the elements
+    for coarse, fine in zip(errors[80], errors[320], strict=True):
+        assert fine < coarse / 30, errors
+
+
 def test_centre_of_volume_weighs_head_and_flagellum():
     """x_c = (V_h c_h + V_f c_f) / (V_h + V_f): the (convex) polyhedral head, volume from
     its convex hull, centred at head_center by the mesh's symmetry; the flagellum a
@@ -224,8 +288,20 @@ def test_decay_amplitude_of_a_dipole_is_predicted():
     for name in ("axial", "transverse"):
         fit = fits[name]
         assert fit["amplitude_ratio"] == pytest.approx(1.0, abs=0.01), (name, fit)
-        assert fit["amplitude"] == pytest.approx(fit["amplitude_ratio"]
-                                                 * fit["predicted_amplitude"], rel=1e-12)
+    # the prediction from the dipole computed by hand: D = F (y_tip - y_prev) with F =
+    # (1, -0.3, 0) at the tip and -F one spacing h = 0.01 behind it, placed at the
+    # filament's midpoint (its centre of volume), along the rays from the tip: +e
+    # (axial, -e_x of the frame whose e_x is x(0) - x(1) = -e) and -n (transverse);
+    # the median of r^2 |u| over the ten points of geomspace(200, 2000) (xi_perp = Sp = 1)
+    e = np.array([np.cos(0.8), np.sin(0.8), 0.0])
+    n = np.array([-e[1], e[0], 0.0])
+    dipole = np.outer([1.0, -0.3, 0.0], 0.01 * e)
+    r = np.geomspace(200.0, 2000.0, 10)
+    for name, ray in (("axial", e), ("transverse", -n)):
+        points = e + r[:, None] * ray - 0.5 * e
+        speed = np.linalg.norm(dipole_velocity(dipole, points), axis=1)
+        assert fits[name]["predicted_amplitude"] == pytest.approx(np.median(r**2 * speed),
+                                                                  rel=1e-12), name
     del ds.attrs["epsilon"]
     bare = flowviz.decay_fit(ds, r_min=200.0, r_max=2000.0, n_r=10, time=0.0)
     assert bare["axial"]["predicted_amplitude"] is None
@@ -295,31 +371,58 @@ def test_real_beat_averaged_far_field_is_the_mean_stresslet_dipole(swimmer):
     assert amp[2] == pytest.approx(amp[0], rel=0.02)
 
 
-def test_cli_multipoles_json_and_netcdf(beating_free_run, tmp_path, capsys):
-    """--json holds the body-frame summary (3 x 3 D, 3 x 3 x 3 K, force index first);
-    -o writes the time series that xarray reads back."""
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_cli_summary_of_a_constructed_pusher_and_puller(tmp_path, capsys, sign):
+    """A static straight filament along e from the base (at the origin) to the tip: its
+    body frame has e_x = x(0) - x(1) = -e (no head motion). An axial pair, a(t) e at
+    s = 0.8 and -a(t) e at s = 0.3, pushes fluid backwards behind the centre and forwards
+    ahead of it for a > 0: D = 0.5 a e e, D^S_11 = a / 3 (body), a pusher; sign = -1 is
+    its puller. A transverse pair c n at s = 0.7, -c n at s = 0.2 adds the torque:
+    D^A_body = +-c / 4, D_body[1][0] = c / 2, K_body[1][0][0] = 0.05 c. The amplitude
+    a = sign (1, 2, 1, -1, 1) at t = 0, 1/4, .., 1 (linear between) has window mean 3/4,
+    peak 2, and is positive 3/4 of the beat [0, 1] (zeros at 5/8 and 7/8)."""
+    angle, c = 0.3, 0.4
+    e = np.array([np.cos(angle), np.sin(angle), 0.0])
+    n = np.array([-e[1], e[0], 0.0])
+    times = np.linspace(0.0, 1.0, 5)
+    a = sign * np.array([1.0, 2.0, 1.0, -1.0, 1.0])
+    ds = _point_forces_run([80, 30, 70, 20], [a[:, None] * e, -a[:, None] * e, c * n, -c * n],
+                           angle=angle, times=times)
+    path = tmp_path / "pair.nc"
+    ds.to_netcdf(path)
+    window = ["--period", "1", "--n-periods", "1", "--transient", "0"]
     out = tmp_path / "m.nc"
-    assert flowviz_main(["multipoles", str(beating_free_run), "--json", "--n-periods", "2",
-                         "-o", str(out)]) == 0
+    assert flowviz_main(["multipoles", str(path), "--json", *window, "-o", str(out)]) == 0
     summary = json.loads(capsys.readouterr().out)
-    for key in ("D_mean", "D_peak", "K_mean", "D_antisymmetric_max", "pusher_fraction",
-                "period", "n_beats"):
-        assert key in summary
-    assert np.asarray(summary["D_mean"]).shape == (3, 3)
-    assert np.asarray(summary["D_peak"]).shape == (3, 3)
-    assert np.asarray(summary["K_mean"]).shape == (3, 3, 3)
-    assert summary["n_beats"] == 2
+    assert summary["pusher"] is (sign > 0)
+    assert summary["pusher_fraction"] == pytest.approx(0.75 if sign > 0 else 0.25, abs=1e-12)
+    mean = 0.75 * sign
+    d_mean = np.zeros((3, 3))
+    d_mean[0, 0], d_mean[1, 0] = 0.5 * mean, 0.5 * c
+    np.testing.assert_allclose(summary["D_mean"], d_mean, atol=1e-12)
+    assert summary["D_S_mean"][0][0] == pytest.approx(mean / 3, abs=1e-12)
+    d_peak = np.zeros((3, 3))
+    d_peak[0, 0], d_peak[1, 0] = sign, 0.5 * c
+    np.testing.assert_allclose(summary["D_peak"], d_peak, atol=1e-12)
+    assert summary["D_antisymmetric_max"] == pytest.approx(0.25 * c, rel=1e-12)
+    assert summary["D_antisymmetric_relative"] == pytest.approx(0.25 * c, rel=1e-12)
+    k_mean = np.zeros((3, 3, 3))
+    # K = a e e e (0.3^2 - 0.2^2) + c n e e (0.2^2 - 0.3^2) about the midpoint; e -> -e_x,
+    # n -> -e_y in the body frame
+    k_mean[0, 0, 0], k_mean[1, 0, 0] = -0.05 * mean, 0.05 * c
+    np.testing.assert_allclose(summary["K_mean"], k_mean, atol=1e-12)
+    assert summary["n_beats"] == 1
     with xr.open_dataset(out) as m:
         assert m["D"].dims == ("time", "i", "j")
         assert m["K"].dims == ("time", "i", "j", "k")
-        np.testing.assert_allclose(summary["D_mean"], m["D_body_mean"].values, rtol=1e-14)
-        assert multipole_summary(m.load())["pusher_fraction"] == summary["pusher_fraction"]
-    assert flowviz_main(["multipoles", str(beating_free_run), "-o", str(out)]) == 2
+        np.testing.assert_allclose(m["D_S_body"].values[:, 0, 0], a / 3, atol=1e-12)
+    assert flowviz_main(["multipoles", str(path), *window, "-o", str(out)]) == 2
     assert "--overwrite" in capsys.readouterr().err
-    assert flowviz_main(["multipoles", str(beating_free_run)]) == 0
+    assert flowviz_main(["multipoles", str(path), *window]) == 0
     text = capsys.readouterr().out
-    assert "pusher" in text
-    assert "stresslet" in text
+    kind = "pusher" if sign > 0 else "puller"
+    assert f"D^S_11 = {mean / 3:+.4g}: a {kind} on average" in text
+    assert f"pusher (D^S_11 > 0) {75 if sign > 0 else 25}.0 % of the beat" in text
 
 
 def test_run_without_tractions_is_a_named_error(beating_free_run, tmp_path, capsys):
