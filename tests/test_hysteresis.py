@@ -211,3 +211,51 @@ def test_the_stored_loop_at_sp_4_is_bistable():
     assert int(both.sum()) >= 3, both.values
     assert float((loop.amplitude.sel(branch="up") - loop.amplitude.sel(branch="down"))
                  .where(both).min()) > 0.02
+
+
+def test_a_failing_point_in_the_middle_of_a_chain(beating_free_run, tmp_path):
+    """From the settled beat of Sp = 4, mu_a = 5820 (Nf = 41, tests/conftest.py, period
+    2.95, amplitude 0.143 after t = 8), the loop mu_a = 5820, 1e5: the up point at 5820
+    continues that beat and completes with its metrics in loop.nc; the top point at 1e5
+    fails in the middle of the chain (the flagellum enters the head within 2 tau0);
+    the down point at 5820 starts from the last
+    point that did not fail (the up point's final record), not from the failed run, and
+    completes with the same beat."""
+    from conftest import BEATING_FREE
+
+    from sperm.analysis import analyze
+
+    fixed = {k: v for k, v in BEATING_FREE.items() if k not in ("Sp", "mu_a")}
+    top = 1.0e5
+    ds = hysteresis([4.0], [5820.0, top], out=tmp_path, params=fixed, beats=1,
+                    transient=0.0, max_time=8.0, start=(beating_free_run, None),
+                    progress=False)
+    loop = xr.load_dataset(tmp_path / LOOP_NAME)
+    beat = analyze(xr.load_dataset(beating_free_run), transient=8.0)
+    up, down = loop.sel(branch="up", mu_a=5820.0), loop.sel(branch="down", mu_a=5820.0)
+    for point in (up, down):
+        assert str(point.status.item()) == "ok", str(point.error.item())
+        for name in LOOP_METRICS:
+            assert np.isfinite(float(point[name])), name
+        # the same settled beat continued: its amplitude and period within 1 %
+        assert float(point.amplitude) == pytest.approx(beat["amplitude"], rel=0.01)
+        assert float(point.period) == pytest.approx(beat["period"], rel=0.01)
+        assert float(point.n_beats) >= 1
+        assert abs(float(point.drift)) < DRIFT_WARN
+    # the failed point: recorded with its error, no metric, its records kept
+    failed = loop.sel(branch="up", mu_a=top)
+    assert str(failed.status.item()) == "failed"
+    assert "SimulationError" in str(failed.error.item())
+    assert "entered the head" in str(failed.error.item())
+    assert all(np.isnan(float(failed[name])) for name in LOOP_METRICS)
+    assert float(failed.t_start) == pytest.approx(float(up.t_reached))
+    # stopped long before max_time = 8 (measured: 1.23 tau0 after its start)
+    assert float(up.t_reached) < float(failed.t_reached) < float(up.t_reached) + 2.0
+    assert str(loop.status.sel(branch="down", mu_a=top).item()) == "failed"
+    # after it: the down point continues the up point at 5820, from its final record
+    assert float(down.t_start) == pytest.approx(float(up.t_reached))
+    attrs = io.read_attrs(tmp_path / point_file_name(4.0, "down", 5820.0))
+    assert attrs["continued_from"] == str(tmp_path.resolve() / point_file_name(4.0, "up", 5820.0))
+    assert attrs["continued_from_time"] == pytest.approx(float(up.t_reached))
+    for name in ("status", "t_start", "t_reached", *LOOP_METRICS):
+        np.testing.assert_array_equal(ds[name].values, loop[name].values, err_msg=name)
