@@ -248,3 +248,51 @@ def test_a_ramp_resumes_exactly_and_continues_from_the_cli(tmp_path, capsys):
         assert sperm.Params.from_attrs(ds.attrs) == PARAMS.replace(mu_a=4500.0)
         assert ds.attrs["continued_with"] == "checkpoint"
         np.testing.assert_array_equal(ds.mu_a.values, 4500.0)
+
+
+def test_continued_with_another_scheme_starts_at_the_state_and_records_the_scheme(
+        runs, tmp_path, capsys):
+    """``--from`` an SBDF3 run with ``--scheme sbdf2``: the origin's checkpoint (SBDF3
+    history) is not taken over, the run starts from the last record's state (continued
+    with "state", the change "scheme" recorded, the file's scheme sbdf2), its first
+    record is the origin's state, the start-up from one level of history stays on the
+    uninterrupted SBDF3 run (which the SBDF3 continuation from the same record repeats
+    bit for bit; measured: phi within 1.4e-4 of its peak over the 30 records to T_END,
+    the second-order scheme's own error) without being it, and the
+    continued SBDF2 run resumes exactly from its own (SBDF2) checkpoint."""
+    d, full = runs
+    state = io.state_at(d / "half.nc")
+    out = tmp_path / "sbdf2.nc"
+    status = main(["run", "--from", str(d / "half.nc"), "--scheme", "sbdf2", "--t-end",
+                   str(T_END), "-o", str(out), "--no-progress"])
+    assert status == 0, capsys.readouterr().err
+    with io.open_run(out) as ds:
+        ds = ds.load()
+    assert ds.attrs["scheme"] == "sbdf2"
+    assert sperm.Params.from_attrs(ds.attrs) == PARAMS.replace(scheme="sbdf2")
+    assert ds.attrs["continued_with"] == "state"
+    assert ds.attrs["continued_changes"] == "scheme"
+    assert ds.attrs["continued_from_time"] == state.time
+    np.testing.assert_array_equal(ds.time.values, full.time.values[state.record:])
+    k = state.record
+    for name in ("n_plus", "n_minus", "head_center", "head_angle", "active_work",
+                 "dissipated_work"):
+        np.testing.assert_array_equal(ds[name].values[0], full[name].values[k], err_msg=name)
+    for name in ("phi", "x"):
+        np.testing.assert_array_equal(ds[name].values[0, :-1], full[name].values[k, :-1])
+        np.testing.assert_allclose(ds[name].values[0, -1], full[name].values[k, -1], rtol=0,
+                                   atol=1e-12)
+    ref = full.phi.values[k:]
+    gap = np.abs(ds.phi.values - ref).max() / np.abs(ref).max()
+    sbdf3 = Simulation(PARAMS, initial=io.state_at(d / "half.nc", state.time),
+                       progress=False).run(T_END)
+    np.testing.assert_array_equal(sbdf3.phi.values, ref)  # its checkpoint: exact
+    assert 0.0 < gap < 5e-4, gap
+    # the SBDF2 run's own checkpoint: stopped half-way and resumed, it is the same run
+    part = tmp_path / "part.nc"
+    Simulation(PARAMS.replace(scheme="sbdf2"), output=part, initial=state,
+               progress=False).run(0.45).close()
+    assert resume_run(part, T_END, progress=False) == "resumed"
+    with io.open_run(part) as again:
+        assert io.read_attrs(part)["continued_with"] == "state"
+        assert_tail_equal(again, ds)
