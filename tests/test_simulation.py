@@ -139,8 +139,9 @@ def test_nonlocal_swimmer_beats_and_swims():
 def test_multirate_lag_keeps_the_beat(beating_free_run):
     """u^d at the default adaptive lag intervals (lag_tol = 0.2, at most lag_interval =
     1e-2) instead of after every step: the coarse beat of Sp = 4, mu_a = 5820
-    (tests/conftest.py BEATING_FREE) keeps its period, amplitude and speed to 0.5 % over
-    t = 6..14 (docs/model.md §8.7: 0.15 % at Nf = 101, Nh = 320, against tol / 10), with
+    (tests/conftest.py BEATING_FREE) keeps its period, amplitude and speed over t = 6..14
+    (measured: +0.0054 %, +0.0064 %, +0.28 %; bounds 0.03 %, 0.03 %, 0.5 %; docs/model.md
+    §8.7: 0.15 % at Nf = 101, Nh = 320, against tol / 10), with
     u^d evaluated after fewer than a quarter of the steps, and no interval longer than
     lag_interval."""
     import xarray as xr
@@ -156,8 +157,8 @@ def test_multirate_lag_keeps_the_beat(beating_free_run):
     every_step = analyze(sim.run(14.0), transient=6.0)
     assert sim.stepper.n_lag_evaluations == sim.step_count
     assert every_step["n_beats"] >= 2
-    for key in ("period", "amplitude", "speed"):
-        assert multirate[key] == pytest.approx(every_step[key], rel=5e-3), key
+    for key, rel in (("period", 3e-4), ("amplitude", 3e-4), ("speed", 5e-3)):
+        assert multirate[key] == pytest.approx(every_step[key], rel=rel), key
     probe = Simulation(Params(**BEATING_FREE), progress=False)
     probe.run(8.0)
     # every interval at most lag_interval, overshot by less than a step (dt = 2e-3)
@@ -167,9 +168,9 @@ def test_multirate_lag_keeps_the_beat(beating_free_run):
 def test_the_default_steps_match_a_tenfold_tighter_tolerance(beating_free_run):
     """Issue 13's accuracy target on the coarse beat of tests/conftest.py: period,
     amplitude and speed at the default tolerance and lag (tol = 4e-4, lag_tol = 0.2)
-    within 0.5 % of a run with tol / 10, over t = 6..14 (measured with SBDF3 at dt =
-    2e-3: -0.012 %, +0.003 %, -0.085 %; at the defaults:
-    test_the_defaults_match_a_tenfold_tighter_tolerance)."""
+    against a run with tol / 10, over t = 6..14 (the target 0.5 %; measured with SBDF3
+    at dt = 2e-3: -0.012 %, +0.005 %, -0.042 %; bounds 0.05 %, 0.025 %, 0.2 %; at the
+    defaults: test_the_defaults_match_a_tenfold_tighter_tolerance)."""
     import xarray as xr
 
     from sperm.analysis import analyze
@@ -180,8 +181,8 @@ def test_the_default_steps_match_a_tenfold_tighter_tolerance(beating_free_run):
     tight = analyze(Simulation(Params(**BEATING_FREE, tol=4e-5), progress=False).run(14.0),
                     transient=6.0)
     assert tight["n_beats"] >= 2
-    for key in ("period", "amplitude", "speed"):
-        assert default[key] == pytest.approx(tight[key], rel=5e-3), key
+    for key, rel in (("period", 5e-4), ("amplitude", 2.5e-4), ("speed", 2e-3)):
+        assert default[key] == pytest.approx(tight[key], rel=rel), key
 
 
 def test_the_defaults_match_a_tenfold_tighter_tolerance():
