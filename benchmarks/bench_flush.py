@@ -9,7 +9,7 @@ brings the shadow up by two batches, whole chunks compressed once by ISA-L and
 written directly, the rest through h5py) and, as the reference in the same
 process, by netCDF4 alone: open the file, append the same two batches through
 HDF5's shuffle and zlib filters at the same level, write the checkpoint, close,
-fsync (the flush before 2026-12-23). Prints ms per flush and per record of both,
+fsync (netCDF4's own append). Prints ms per flush and per record of both,
 their ratio, and the sizes of the two files.
 """
 

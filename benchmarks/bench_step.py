@@ -118,7 +118,7 @@ def bench(nf: int, nh: int, steps: int) -> None:
           f"step / floor = {t_step / floor:.1f} (the single layer's near rules are extra)")
 
 
-#: the three beats of ``--beats`` (issue 13): (label, Sp, mu_a, transient from rest)
+#: the three beats of ``--beats``: (label, Sp, mu_a, transient from rest)
 BEAT_CASES = (
     ("Sp = 4, mode 1", 4.0, 5820.0, 12.0),
     ("Sp = 4, mode 2", 4.0, 11928.0, 16.0),

@@ -1,4 +1,4 @@
-"""Fit the head size of the linear stability to the published Fig. 2 (issue 12).
+"""Fit the head size of the linear stability to the published Fig. 2.
 
 Li et al., Phys. Rev. Fluids 8, 113102 (2023), Fig. 2, digitised in
 gallery/data/published_fig2.csv (gallery/data/digitise_fig2.py): (b) the Hopf

@@ -1,4 +1,4 @@
-"""No-slip of the head's single layer over its whole surface (issue 14), by method.
+"""No-slip of the head's single layer over its whole surface, by method.
 
     PYTHONPATH=. python benchmarks/noslip_head.py [--nh 80 320 1280] [--methods flat sub2 ...]
 

@@ -1,4 +1,4 @@
-"""No-slip on the head surface of a real run (issue 14, docs/model.md §11.8).
+"""No-slip on the head surface of a real run (docs/model.md §11.8).
 
     PYTHONPATH=. python benchmarks/noslip_run.py RUN.nc [--random 2000]
 

@@ -25,10 +25,9 @@ from flowviz.stokes.rules import HEAD_RULE, RULE_DEGREES
 BASE_CONDITIONS = ("free", "clamped")
 #: default local error tolerance of the adaptive time steps (docs/model.md §8.6)
 TOL_DEFAULT = 4e-4
-#: default time-stepping scheme and largest step (units tau0): SBDF3 at a cap of 2e-3
-#: takes 1.5-2x fewer steps than SBDF2 at 1e-3, at the same or better accuracy
-#: (docs/model.md §8.7, seventh pass); the cap raised to 2.5e-3 takes 8-20 % fewer again,
-#: within 0.27 % of tol / 10 at eight points of the map (§8.7, 2026-12-23)
+#: default time-stepping scheme and largest step (units tau0): SBDF3 at the cap
+#: 2.5e-3 keeps period, amplitude and speed within 0.5 % of tol / 10 (docs/model.md §8.7;
+#: the studies: docs/notes/2026-12-23-sbdf3.md, 2026-12-23-cap-2.5e-3-and-compiled-calls.md)
 SCHEME_DEFAULT = "sbdf3"
 DT_DEFAULT = 2.5e-3
 #: default regular triangle rule (flowviz.stokes.rules.RULE_DEGREES) of the head's single
@@ -139,7 +138,7 @@ class Params:
         disturbance velocity u^d, a name of flowviz.stokes.rules.RULE_DEGREES (the near
         elements take the near rules whatever it is; docs/model.md §7.4). Default
         DISTURBANCE_RULE_DEFAULT = "strang3"; "radon7" is the head's own rule
-        (flowviz.stokes.rules.HEAD_RULE), which files written before 2026-12-23 used.
+        (flowviz.stokes.rules.HEAD_RULE); a file without the field reads as "radon7".
     seed : int
         Seed of the initial random perturbation, >= 0. Default 0.
     perturbation : float

@@ -61,8 +61,8 @@ def _matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     """a @ x for a float64 or float32 matrix a and a float64 x, summed in float64; serial
     (the time step must not start BLAS threads on a shared machine).
 
-    'reassoc' lets LLVM vectorise the row sums (measured 1.9x at 3Nh = 960, 25 GB/s
-    from the matrix; the sums change at round-off, 7e-16 relative). The product is
+    'reassoc' lets LLVM vectorise the row sums (the sums change at round-off, 7e-16
+    relative; its speed-up is in benchmarks/README.md). The product is
     memory-bound: a float32 a halves its traffic (docs/model.md section 7.3).
     """
     m, n = a.shape

@@ -10,7 +10,7 @@ where G is the Stokeslet without 1/(8 pi mu) (flowviz.stokes.stokeslet) and w th
 velocity scaled as in docs/model.md Eq. (1.1): w = (Sp^4/xi_perp) u in the
 swimmer's units, w = 8 pi mu u in a resistance problem (section 3.1).
 
-Curved elements (default, issue 14; docs/model.md §3.3, Eqs. (3.3b)-(3.3d)):
+Curved elements (default; docs/model.md §3.3, Eqs. (3.3b)-(3.3d)):
 e_j is the radial projection P(T_j) of the mesh's flat triangle T_j onto the
 spheroid, so the elements tile the true surface exactly and the traction is
 constant on each; the integrals use the flat triangle as parameter plane
@@ -83,8 +83,8 @@ class HeadModel:
     semi_axes : (a1, a2, a3), a1 >= a2 = a3 > 0, major axis along e_x
     n_triangles : Nh, one of flowviz.stokes.mesh.HEAD_MESH_SIZES
     curved : True (default): the elements are the flat triangles' radial projections
-        onto the spheroid; False: the flat triangles (the inscribed polyhedron, the
-        model before issue 14, kept for comparison)
+        onto the spheroid; False: the flat triangles (the inscribed polyhedron, kept
+        for comparison)
 
     Attributes
     ----------

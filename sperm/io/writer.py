@@ -255,7 +255,7 @@ class RunWriter:
 
     @property
     def n_records(self) -> int:
-        """Records appended so far (flushed or not), including those of earlier sessions."""
+        """Records appended so far (flushed or not), including those of the runs it resumes."""
         return self._published + len(self._pending)
 
     def flush(self) -> None:
