@@ -8,7 +8,11 @@ n_pm obey paper Eq. (16):
     dn_pm/dt = eta (1 - n_pm) - (1 - eta) n_pm exp[fbar (1 -/+ zeta dDelta/dt)] + D d2n_pm/ds2,
 
 with no-flux ends dn_pm/ds = 0 at s = 0, 1. The quiescent state is
-n_pm = ``Params.n0`` = eta / (eta + (1 - eta) e^fbar).
+n_pm = ``Params.n0`` = eta / (eta + (1 - eta) e^fbar). With ``Params.Lambda`` > 0 each
+n_pm also carries an independent biochemical noise xi_pm(s, t) (Chakrabarti & Saintillan,
+PRL 123, 208101 (2019), Eq. (6)), white in s and t: :func:`wiener_increment` is its
+integral over one step and one grid cell, :func:`reflect` keeps the fractions in [0, 1]
+(docs/model.md §5.4).
 
 The moment balance (paper Eq. (14)) needs mu_a f_m, which is finite for
 mu_a = 0 (a passive filament); :func:`active_force` returns it without dividing
@@ -41,9 +45,11 @@ __all__ = [
     "reaction",
     "reaction_and_slope",
     "reaction_derivatives",
+    "reflect",
     "sliding",
     "sliding_force",
     "sliding_rate",
+    "wiener_increment",
 ]
 
 
@@ -212,6 +218,28 @@ def active_power(
     """P_a = mu_a int_0^1 f_m dDelta/dt ds with the weights s_weight (paper, Eq. (35))."""
     power = active_force(n_plus, n_minus, delta, delta_dot, params) * delta_dot
     return flagellum.integrate(power)
+
+
+def wiener_increment(rng: np.random.Generator, Lambda: float, s_weight: np.ndarray,
+                     h: float) -> np.ndarray:
+    """The noise of n_plus and n_minus over one step of size h, (2, Nf) (docs/model.md §5.4).
+
+    xi_pm(s, t) of the PRL's Eq. (6), <xi(s, t) xi(s', t')> = 2 Lambda delta(s - s')
+    delta(t - t'), independent for the two filaments, integrated over the step and
+    averaged over the quadrature cell of node i (width w_i = ``s_weight[i]``):
+    sqrt(2 Lambda h / w_i) N(0, 1), drawn from ``rng`` as one (2, Nf) block of standard
+    normals (row 0 n_plus). Then sum_i w_i dW_i has the variance 2 Lambda h whatever the
+    grid and the step.
+    """
+    w = np.asarray(s_weight, dtype=np.float64)
+    return np.sqrt(2.0 * Lambda * h / w) * rng.standard_normal((2, w.shape[0]))
+
+
+def reflect(n: np.ndarray) -> np.ndarray:
+    """Bound fractions reflected into [0, 1]: -n below 0, 2 - n above 1 (docs/model.md
+    §5.4), the discrete reflecting boundary of the noisy kinetics; a new array."""
+    n = np.asarray(n, dtype=np.float64)
+    return np.where(n < 0.0, -n, np.where(n > 1.0, 2.0 - n, n))
 
 
 class Kinetics(NamedTuple):

@@ -53,9 +53,11 @@ HEAD_SEMI_AXES_DEFAULT = (0.1, 0.05, 0.05)
 HYDRODYNAMICS = ("nonlocal", "local")
 
 
-_FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "epsilon", "dt", "tol",
+_FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "Lambda", "epsilon", "dt", "tol",
                  "lag_interval", "lag_tol",
                  "perturbation", "mu_a_rate", "mu_a_t0")
+
+_INT_FIELDS = ("Nf", "Nh", "save_every", "seed", "noise_seed")
 
 
 class ParameterError(ValueError):
@@ -92,6 +94,12 @@ class Params:
         Motor diffusivity in units of L^2 / tau0, >= 0. Default D_DEFAULT = 3.33e-3
         (docs/model.md §15: it regularises the motor fronts and keeps both
         swimming modes; 0 is the paper's Eq. (16) without diffusion).
+    Lambda : float
+        Strength of the biochemical noise in the motor kinetics (units of L / tau0),
+        >= 0: each n_pm gains an independent white noise xi_pm(s, t) with <xi xi'> =
+        2 Lambda delta(s - s') delta(t - t') (Chakrabarti & Saintillan, PRL 123,
+        208101 (2019), Eq. (6); docs/model.md §5.4). Default 0, the deterministic
+        kinetics. Lambda > 0 needs fixed steps, tol = 0 (docs/model.md §8.8).
     epsilon : float
         Slenderness a / L, in (0, 0.1]. Sets c = ln(eps^2 e), xi_perp = 1/(2 - c),
         xi_par = -1/(2 c). Default 0.005.
@@ -142,6 +150,9 @@ class Params:
         (flowviz.stokes.rules.HEAD_RULE), which files written before 2026-12-23 used.
     seed : int
         Seed of the initial random perturbation, >= 0. Default 0.
+    noise_seed : int
+        Seed of the generator of the motors' noise (Lambda > 0), >= 0; its own stream,
+        so that the noise can be varied with the start kept. Default 0.
     perturbation : float
         Amplitude of the initial perturbation of phi and n_pm, >= 0. Default 1e-3.
     mu_a_rate : float
@@ -175,6 +186,7 @@ class Params:
     eta: float = 0.14
     fbar: float = 2.0
     D: float = D_DEFAULT
+    Lambda: float = 0.0
     epsilon: float = 0.005
     head_semi_axes: tuple[float, float, float] = HEAD_SEMI_AXES_DEFAULT
     Nf: int = 101
@@ -189,6 +201,7 @@ class Params:
     scheme: str = SCHEME_DEFAULT
     disturbance_rule: str = DISTURBANCE_RULE_DEFAULT
     seed: int = 0
+    noise_seed: int = 0
     perturbation: float = 1e-3
     mu_a_rate: float = 0.0
     mu_a_end: float | None = None
@@ -197,7 +210,7 @@ class Params:
     def __post_init__(self) -> None:
         object.__setattr__(self, "head_semi_axes", checks.semi_axes(
             "head_semi_axes", self.head_semi_axes, prolate=True, error=ParameterError))
-        for name in ("Nf", "Nh", "save_every", "seed"):
+        for name in _INT_FIELDS:
             value = getattr(self, name)
             if checks.is_integer(value):
                 object.__setattr__(self, name, int(value))  # numpy integers too
@@ -227,14 +240,21 @@ class Params:
         number("eta", 0.0, 1.0, lo_open=True, hi_open=True)
         number("fbar", 0.0, inf, lo_open=False, hi_open=True)
         number("D", 0.0, inf, lo_open=False, hi_open=True)
+        number("Lambda", 0.0, inf, lo_open=False, hi_open=True)
         number("epsilon", 0.0, 0.1, lo_open=True)
         number("dt", 0.0, 0.1, lo_open=True)
         number("tol", 0.0, 0.1, lo_open=False)
         number("lag_interval", 0.0, 0.1, lo_open=False)
         number("lag_tol", 0.0, 1.0, lo_open=False)
         number("perturbation", 0.0, inf, lo_open=False, hi_open=True)
-        for name, lo in (("Nf", 11), ("save_every", 1), ("seed", 0)):
+        for name, lo in (("Nf", 11), ("save_every", 1), ("seed", 0), ("noise_seed", 0)):
             checks.integer(name, getattr(self, name), lo, error=ParameterError)
+        if self.Lambda > 0.0 and self.tol > 0.0:
+            raise ParameterError(
+                f"Lambda = {self.Lambda!r} > 0 needs fixed steps, tol = 0 (got tol = "
+                f"{self.tol!r}): the adaptive steps' error estimate and rejections are not "
+                f"defined for the noise's increments (docs/model.md §8.8)"
+            )
         if self.Nh not in HEAD_MESH_SIZES:
             raise ParameterError(
                 f"Nh = {self.Nh!r} is not an offered head mesh size {HEAD_MESH_SIZES}"
@@ -389,7 +409,7 @@ class Params:
             if hasattr(value, "tolist"):
                 value = value.tolist()
             data[key] = value
-        for key in ("Nf", "Nh", "save_every", "seed"):
+        for key in _INT_FIELDS:
             if key in data:
                 data[key] = int(data[key])
         if "tol" in data and "lag_interval" not in data:

@@ -12,6 +12,7 @@ physical, keeping what was saved.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import warnings
@@ -45,6 +46,9 @@ BOUND = 0.5
 #: the flagellum's contact with the head is checked every CONTACT_EVERY steps (and
 #: when a step fails): a node moves by about CONTACT_EVERY dt |v| < 0.01 L in between
 CONTACT_EVERY = 10
+#: the spawn key of the motors' noise stream (docs/model.md §8.8): SeedSequence(noise_seed,
+#: spawn_key=(NOISE_STREAM,)) is independent of the initial perturbation's default_rng(seed)
+NOISE_STREAM = 1
 
 
 @njit(cache=True)
@@ -141,6 +145,9 @@ class Simulation:
             == (params.Nf,)
         sw.border_lag = (BORDER_LAG and params.lag_interval > 0.0 and sw.free and sw.nonlocal_
                          and not old_lag)
+        noise_history = self._restore_noise(checkpoint)
+        #: whether the checkpoints carry the noise (Lambda > 0, or a noisy run's increments)
+        self._noisy = params.Lambda > 0.0 or bool(noise_history)
         if checkpoint is not None:
             history, sizes, controller, self.step_count, self._time = self._restore(checkpoint)
             lag_points = self._restore_lag_points(checkpoint)
@@ -167,7 +174,8 @@ class Simulation:
                                tol=params.tol, next_step=controller[0],
                                last_error=controller[1], prepare=self._prepare_step,
                                lag_interval=params.lag_interval, lag_points=lag_points,
-                               lag_tol=params.lag_tol, lag_next=lag_next)
+                               lag_tol=params.lag_tol, lag_next=lag_next,
+                               noise=params.Lambda > 0.0, noise_history=noise_history)
         self.swimmer.set_time(self._time)
         if self._work is None:
             first = record_state(self.swimmer, *history[0])
@@ -278,6 +286,31 @@ class Simulation:
             raise ValueError(f"checkpoint lag_next {lag_next!r} must be one finite number >= 0")
         return float(lag_next)
 
+    def _restore_noise(self, checkpoint: dict[str, Any] | None) -> list[np.ndarray]:
+        """Seed the swimmer's noise generator (Lambda > 0) and return the Wiener increments
+        of the last steps (Eq. (8.6) of sperm.steppers; empty without).
+
+        The generator is PCG64 on SeedSequence(noise_seed, spawn_key=(NOISE_STREAM,)), or,
+        from a checkpoint of the same noise_seed, the state it had there: a resumed noisy
+        run draws what the uninterrupted one draws. The increments come from the
+        checkpoint whenever it holds them (also into a noiseless continuation)."""
+        p = self.params
+        stored = checkpoint if checkpoint is not None and "noise_increments" in checkpoint \
+            else {}
+        if p.Lambda > 0.0:
+            rng = np.random.Generator(np.random.PCG64(
+                np.random.SeedSequence(p.noise_seed, spawn_key=(NOISE_STREAM,))))
+            if "noise_state" in stored and int(stored["noise_seed"]) == p.noise_seed:
+                rng.bit_generator.state = json.loads(stored["noise_state"])
+            self.swimmer.rng = rng
+        if not stored:
+            return []
+        increments = np.asarray(stored["noise_increments"], dtype=np.float64)
+        if increments.ndim != 2 or increments.shape[1] != 3 * p.Nf + 3:
+            raise ValueError(f"checkpoint noise_increments {increments.shape} do not fit Nf = "
+                             f"{p.Nf}")
+        return list(increments)
+
     def _restore(self, checkpoint: dict[str, Any]):
         """(history, step sizes, controller, step count, time) of a checkpoint()."""
         p = self.params
@@ -371,10 +404,13 @@ class Simulation:
         evaluations of u^d of the multirate lag (§8.7; newest first, ages back
         from the last record), ``lag_next`` the interval the adaptive lag waits
         for next (Eq. (8.5) of sperm.steppers), and ``work`` (W_a, W_d, P_a, P_d)
-        the accumulated works with the powers of the last step.
+        the accumulated works with the powers of the last step. A noisy run (§8.8)
+        adds ``noise_increments`` (k, 3 Nf + 3), the Wiener increments of the last
+        steps (Eq. (8.6) of sperm.steppers, oldest first), ``noise_seed`` and
+        ``noise_state``, the generator's bit_generator.state as JSON.
         """
         st = self.stepper
-        return {
+        out = {
             "step": np.int64(self.step_count),
             "time": np.float64(self.time),
             "scheme": self.params.scheme,
@@ -387,6 +423,13 @@ class Simulation:
             "lag_next": np.float64(st.lag_next),
             "work": self._work.copy(),
         }
+        if self._noisy:
+            out["noise_increments"] = np.array(st.noise_history, dtype=np.float64).reshape(
+                -1, 3 * self.params.Nf + 3)
+            out["noise_seed"] = np.int64(self.params.noise_seed)
+            if self.swimmer.rng is not None:
+                out["noise_state"] = json.dumps(self.swimmer.rng.bit_generator.state)
+        return out
 
     # -- the run loop -----------------------------------------------------------------
     def _check(self, contact: bool | None = None) -> None:

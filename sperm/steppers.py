@@ -60,6 +60,20 @@ the error of Eq. (8.4) being O(H^m); ``lag_interval`` is then the largest
 interval. The lag is evaluated after every step until the first estimate, so the
 intervals start at the step size and grow from there.
 
+Noise (docs/model.md §8.8): with ``noise`` the problem's state carries an additive
+white noise, whose Wiener increment dW^n over the step h_n the problem draws
+(``noise_increment(h)``); the step is
+
+    y^{n+1} = sum_j alpha_j y^{n-j} + sum_m c_m dW^{n-m} + gamma h_n ydot^{n+1},
+    c_m = sum_{j >= m} alpha_j   (c_0 = 1),                                      (8.6)
+
+the noise with the BDF's own weights on the past increments, so that with no drift
+y^{n+1} - y^n = dW^n exactly for every order and step ratio (for BDF2 the
+BDF2-Maruyama scheme, c = (1, -1/3)); the new state is then reflected into the
+problem's bounds (``reflect(y)``). The increments of the last ``steps - 1`` steps are
+kept with the history. Noise needs fixed steps (tol = 0): every attempt is accepted,
+so each step draws once and the random sequence is the steps' sequence.
+
 Schemes are small classes registered by name in SCHEMES; Params.scheme names
 one. A k-step scheme starts with the lower-order members of its family
 (SBDF1, then SBDF2, ...), so it needs no start-up values.
@@ -78,7 +92,7 @@ from sperm.params import ParameterError
 
 __all__ = [
     "SBDF1", "SBDF2", "SBDF3", "SCHEMES", "Problem", "Scheme", "StepSizeError", "Stepper",
-    "get_scheme", "register",
+    "get_scheme", "noise_weights", "register",
 ]
 
 #: step-size controller: safety factor and the bounds of h_new / h
@@ -109,6 +123,13 @@ class Problem(Protocol):
     def lag_error_norm(self, new: np.ndarray, extrapolated: np.ndarray) -> float:
         """Relative size of the error of an extrapolated lag against its evaluation ``new``
         (Eq. (8.5)). Adaptive lag intervals only."""
+
+    def noise_increment(self, h: float) -> np.ndarray:
+        """The Wiener increment dW of the state over a step of size h (Eq. (8.6)), an
+        array of the state's shape. With noise only."""
+
+    def reflect(self, y: np.ndarray) -> np.ndarray:
+        """The state y brought back into its bounds after a noisy step. With noise only."""
 
 
 class Scheme(ABC):
@@ -276,6 +297,17 @@ def _milne(y_new, weights, ys, c):
     return est
 
 
+def noise_weights(alpha: Sequence[float]) -> tuple[float, ...]:
+    """The weights c_m = sum_{j >= m} alpha_j of the increments dW^{n-m} in Eq. (8.6)
+    (c_0 = sum_j alpha_j = 1): with them the step is exact for y' = 0 plus noise."""
+    return tuple(float(sum(alpha[m:])) for m in range(len(alpha)))
+
+
+def _newest(items: list, keep: int) -> list:
+    """The newest ``keep`` of ``items`` (oldest first)."""
+    return items[max(len(items) - keep, 0):]
+
+
 def _extrapolation_weights(times: Sequence[float], t: float) -> list[float]:
     """Lagrange weights at t of the interpolant through ``times`` (newest first)."""
     weights = []
@@ -323,6 +355,12 @@ class Stepper:
     lag_next : the interval the adaptive lag waits for next (default 0 with
         lag_tol > 0, an evaluation after every step until the first estimate of
         Eq. (8.5); lag_interval without).
+    noise : whether every step draws the problem's noise_increment and reflects the
+        new state (Eq. (8.6)); needs tol = 0. Default False.
+    noise_history : the increments dW of the last steps, oldest first (at most
+        ``scheme.steps - 1`` are kept; default none, i.e. zero). Without ``noise`` a
+        given history still enters the next steps, with zero new increments, until it
+        has aged out (a noiseless continuation of a noisy run).
     """
 
     def __init__(self, scheme: Scheme, problem: Problem, dt: float, history,
@@ -330,9 +368,13 @@ class Stepper:
                  next_step: float | None = None, last_error: float | None = None,
                  prepare: Callable[[float], None] | None = None,
                  lag_interval: float = 0.0, lag_points=None, lag_tol: float = 0.0,
-                 lag_next: float | None = None) -> None:
+                 lag_next: float | None = None, noise: bool = False,
+                 noise_history=None) -> None:
         if not history:
             raise ValueError("history must hold at least the initial (y, lag) pair")
+        if noise and tol > 0.0:
+            raise ValueError(f"noise needs fixed steps, tol = 0 (got tol = {tol!r}): a rejected "
+                             f"step would change the random sequence (Eq. (8.6))")
         self.scheme = scheme
         self.problem = problem
         self.dt = float(dt)
@@ -370,6 +412,10 @@ class Stepper:
                            for a, v in lag_points][: scheme.lag_order]
         #: how many times the problem's lag was evaluated
         self.n_lag_evaluations = 0
+        self.noise = bool(noise)
+        #: the Wiener increments of the last steps, oldest first (Eq. (8.6))
+        self.noise_history = _newest([np.array(v, dtype=np.float64, order="C")
+                                      for v in (noise_history or ())], scheme.steps - 1)
 
     @property
     def y(self) -> np.ndarray:
@@ -388,10 +434,12 @@ class Stepper:
         return min(self.dt, self.next_step) if self.tol > 0.0 else self.dt
 
     def _attempt(self, h: float):
-        """A step of size h from the history: (y_new, (lag_new, lag), gamma, order used).
+        """A step of size h from the history: (y_new, (lag_new, lag), gamma, order used,
+        dW).
 
         lag_new is as the problem's rate returned it (maybe a deferred function),
-        lag the extrapolated lag the step used.
+        lag the extrapolated lag the step used, dW the step's Wiener increment
+        (Eq. (8.6); None without noise).
         """
         past = self.history[::-1]
         sizes = [h, *self.step_sizes[::-1]]
@@ -400,6 +448,11 @@ class Stepper:
         ys = tuple(y for y, _ in past)
         y_expl = _combine(tuple(alpha), ys[: len(alpha)])
         y_star = _combine(tuple(extrap), ys[: len(extrap)])
+        dW = None
+        if self.noise or self.noise_history:
+            dW = self.problem.noise_increment(h) if self.noise else np.zeros_like(y_expl)
+            increments = (dW, *self.noise_history[::-1])[: len(alpha)]
+            y_expl = y_expl + _combine(noise_weights(alpha)[: len(increments)], increments)
         if self.lag_interval > 0.0:
             ages = [-(a + h) for a, _ in self.lag_points]
             lag = _combine(tuple(_extrapolation_weights(ages, 0.0)),
@@ -414,7 +467,10 @@ class Stepper:
         if self.prepare is not None:
             self.prepare(h)
         ydot, lag_new = self.problem.rate(y_star, y_expl, hg, lag)
-        return y_expl + hg * ydot, (lag_new, lag), gamma, len(alpha)
+        y_new = y_expl + hg * ydot
+        if self.noise:
+            y_new = self.problem.reflect(y_new)
+        return y_new, (lag_new, lag), gamma, len(alpha), dW
 
     def _lag_due(self, h: float) -> bool:
         """Whether the lag is evaluated after an accepted step of size h (Eq. (8.4))."""
@@ -423,8 +479,12 @@ class Stepper:
         points = self.lag_points
         return len(points) < self.scheme.lag_order or points[0][0] + h >= self.lag_next
 
-    def _accept(self, h: float, y_new: np.ndarray, lags) -> None:
+    def _accept(self, h: float, y_new: np.ndarray, lags, dW=None) -> None:
         lag_new, lag_used = lags
+        if dW is not None:
+            history = _newest([*self.noise_history, dW], self.scheme.steps - 1)
+            # a noiseless continuation forgets the noise once its increments have aged out
+            self.noise_history = history if self.noise or any(v.any() for v in history) else []
         if self._lag_due(h):
             lag_new = lag_new() if callable(lag_new) else lag_new
             self.n_lag_evaluations += 1
@@ -471,8 +531,8 @@ class Stepper:
     def step(self, h: float | None = None) -> np.ndarray:
         """One step of Eq. (8.1) of size h (default dt), always accepted; the new state."""
         h = self.dt if h is None else float(h)
-        y_new, lag_new, _, _ = self._attempt(h)
-        self._accept(h, y_new, lag_new)
+        y_new, lag_new, _, _, dW = self._attempt(h)
+        self._accept(h, y_new, lag_new, dW)
         return y_new
 
     def advance(self, h_max: float) -> float:
@@ -492,7 +552,7 @@ class Stepper:
         clipped = h < proposal  # shortened to land on h_max
         rejected = False
         while True:
-            y_new, lag_new, gamma, order = self._attempt(h)
+            y_new, lag_new, gamma, order, _ = self._attempt(h)  # no noise: tol > 0
             est = self.local_error(y_new, h, gamma, order)
             err = 0.0 if est is None else self.problem.error_norm(est, y_new) / self.tol
             if np.isfinite(err) and err <= 1.0:

@@ -201,6 +201,9 @@ class Swimmer:
         #: extrapolated in time between evaluations as u^d is (docs/model.md §8.7); set
         #: by sperm.simulation.Simulation for the multirate lag of a free nonlocal swimmer
         self.border_lag = False
+        #: the generator of the motors' noise (numpy Generator, PCG64), set by
+        #: sperm.simulation.Simulation when params.Lambda > 0; None without noise
+        self.rng: np.random.Generator | None = None
 
     def set_time(self, t: float) -> None:
         """Use the activity of time t, params.mu_a_at(t), from now on (a ramp of mu_a)."""
@@ -453,6 +456,24 @@ class Swimmer:
         self.last_powers = (p_a, p_d)
         return ydot, lambda: self.lag_of(sol, self.disturbance(sol, self.head_traction(sol,
                                                                                        "single")))
+
+    def noise_increment(self, h: float) -> np.ndarray:
+        """The Wiener increment of the state over a step of size h (stepper protocol,
+        docs/model.md §5.4, §8.8): zero on phi and x0, sperm.dynein.wiener_increment of
+        params.Lambda on n_plus and n_minus, drawn from :attr:`rng`."""
+        nf = self.nf
+        dW = np.zeros(3 * nf + 3)
+        dW[nf : 3 * nf] = dynein.wiener_increment(self.rng, self.params.Lambda, self.w,
+                                                  h).ravel()
+        return dW
+
+    def reflect(self, y: np.ndarray) -> np.ndarray:
+        """The state with its motor fractions reflected into [0, 1] (stepper protocol,
+        sperm.dynein.reflect, docs/model.md §5.4); phi and x0 as they are."""
+        nf = self.nf
+        y = np.array(y, dtype=np.float64)
+        y[nf : 3 * nf] = dynein.reflect(y[nf : 3 * nf])
+        return y
 
     def instantaneous(self, y: np.ndarray, u_d: np.ndarray) -> Solution:
         """The instantaneous solve (gamma = 0) at the state y with the disturbance u_d (or a

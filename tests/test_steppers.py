@@ -242,7 +242,7 @@ def test_milne_estimate_is_the_local_error_of_bdf(name, ratios):
     t = np.concatenate([[0.0], np.cumsum(past)])
     history = [(np.exp(-tk) * np.ones(1), np.zeros(1)) for tk in t]
     stepper = Stepper(get_scheme(name), _Decay(), 1.0, history, step_sizes=past)
-    y_new, _, gamma, order = stepper._attempt(h)
+    y_new, _, gamma, order, _ = stepper._attempt(h)
     est = stepper.local_error(y_new, h, gamma, order)
     true = y_new - np.exp(-(t[-1] + h))
     assert order == get_scheme(name).order

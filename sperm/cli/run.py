@@ -2,7 +2,8 @@
 
     sperm run --Sp 4 --mu-a 5820 --t-end 20 -o run.nc [--config run.toml]
               [--base clamped] [--hydrodynamics local] [--nf 51] [--nh 80] [--dt 2e-3]
-              [--save-every 10] [--seed 0] [--mu 100] ... [--overwrite]
+              [--save-every 10] [--seed 0] [--mu 100] ... [--Lambda 1e-6 --tol 0]
+              [--overwrite]
               [--flush-every 50] [--no-progress]
 
 Values on the command line override those of ``--config`` (a TOML file with a
@@ -45,6 +46,8 @@ PARAM_OPTIONS = (
     ("--eta", "eta", "duty ratio eta, in (0, 1)"),
     ("--fbar", "fbar", "fbar = f0 / fc, >= 0"),
     ("--D", "D", "motor diffusivity (L^2 / tau0), >= 0"),
+    ("--Lambda", "Lambda", "strength of the motors' noise, <xi xi'> = 2 Lambda delta(s - s') "
+     "delta(t - t') (L / tau0), >= 0; > 0 needs --tol 0"),
     ("--epsilon", "epsilon", "slenderness a / L, in (0, 0.1]"),
     ("--nf", "Nf", "flagellum grid points, >= 11"),
     ("--nh", "Nh", "head elements: 80, 320, 1280 or 5120"),
@@ -56,6 +59,7 @@ PARAM_OPTIONS = (
      "u^d (relative extrapolation error), in [0, 1]; 0: every interval --lag-interval"),
     ("--save-every", "save_every", "a record every save_every * dt of time, >= 1"),
     ("--seed", "seed", "seed of the initial perturbation, >= 0"),
+    ("--noise-seed", "noise_seed", "seed of the motors' noise (--Lambda > 0), >= 0"),
     ("--perturbation", "perturbation", "amplitude of the initial perturbation, >= 0"),
     ("--mu-a-rate", "mu_a_rate", "ramp of the activity: d mu_a/dt per tau0 from --mu-a-t0 on "
      "(0: constant)"),
