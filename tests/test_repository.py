@@ -19,6 +19,8 @@ PATH = re.compile(r"(?<![\w/.-])((?:gallery|docs|benchmarks|tests|sperm|flowviz|
 DATA = re.compile(r"""DATA\s*/\s*["']([\w.-]+)["']""")
 #: folders that commands write into (not in the repository)
 OUTPUTS = ("gallery/output", "benchmarks/results", "demo-output")
+#: files the build writes into an installed copy (ignored by git, .gitignore)
+BUILT = ("sperm/_build_info.py",)
 
 
 def _sources() -> list[Path]:
@@ -46,7 +48,7 @@ def named_paths(text: str, *, gallery: bool = False, note: bool = False) -> set[
     names = {m.group(1).rstrip(".") for m in PATH.finditer(text)}
     if gallery:
         names |= {f"gallery/data/{m.group(1)}" for m in DATA.finditer(text)}
-    names = {n for n in names if not n.startswith(OUTPUTS)}
+    names = {n for n in names if not n.startswith(OUTPUTS) and n not in BUILT}
     if note:
         names = {n for n in names if not n.startswith(("sperm/", "flowviz/"))}
     return names
