@@ -71,3 +71,55 @@ def test_a_command_without_a_step_option_is_caught(drop):
     words, _ = parse_command(ds.attrs["command"])
     i = words.index(drop)
     assert explicit_flags(words[:i] + words[i + 2:]) == {drop}
+
+
+#: each stored file and the gallery script that draws it (and quotes its command)
+STORED = {"sweep_rest.nc": "plot_mode_maps.py", "loop_Sp4.nc": "plot_hysteresis.py",
+          "clamped_2019.nc": "plot_clamped_peer.py"}
+
+
+def _words(text: str) -> list[str]:
+    """The words of a shell command quoted in a docstring: line continuations (one or
+    two backslashes) and the line breaks dropped."""
+    return text.replace("\\\\\n", " ").replace("\\\n", " ").split()
+
+
+@pytest.mark.parametrize("name", [*STORED, "loop_Sp2_6_8.nc"])
+def test_every_stored_file_records_a_complete_command(name):
+    """Every data file of gallery/data made by a command records that command with every
+    parameter explicit, and its parameter attributes are the command's."""
+    from sperm.cli.run import params_fields
+    from sperm.params import Params
+
+    ds = xr.load_dataset(DATA / name)
+    words, args = parse_command(ds.attrs["command"])
+    assert words[1] in ("sweep", "hysteresis")
+    assert explicit_flags(words) == set(), ds.attrs["command"]
+    given = Params.from_dict({**params_fields(args), "Sp": 1.0, "mu_a": 1.0}).to_dict()
+    for key, value in given.items():
+        if key not in ("Sp", "mu_a"):
+            np.testing.assert_array_equal(ds.attrs[key], value, err_msg=f"{name}: {key}")
+
+
+@pytest.mark.parametrize(("name", "script"), STORED.items())
+def test_the_gallery_quotes_the_stored_command(name, script):
+    """The script that draws a stored file quotes the command the file records, word for
+    word (so the docs cannot drift from the data)."""
+    command = xr.load_dataset(DATA / name).attrs["command"].split()
+    text = _words((DATA.parent / script).read_text())
+    starts = [i for i in range(len(text)) if text[i:i + 2] == command[:2]]
+    assert any(text[i:i + len(command)] == command for i in starts), (script, command)
+
+
+def test_a_point_of_the_stored_map_is_remade_by_its_command(tmp_path):
+    """gallery/data/sweep_rest.nc (the map sperm fit packages): one of its free swimmers,
+    rerun with the file's command, has the stored metrics to round-off."""
+    ds = xr.load_dataset(DATA / "sweep_rest.nc")
+    point = (4.0, 6000.0)
+    stored = ds.sel(Sp=point[0], mu_a=point[1])
+    assert str(stored.status.values) == "ok"
+    got = rerun_point(ds.attrs["command"], point, tmp_path)
+    assert got["status"] == "ok", got["error"]
+    for key in ("period", "amplitude", "speed", "efficiency"):
+        assert math.isclose(got[key], float(stored[key]), rel_tol=RTOL), \
+            (key, got[key], float(stored[key]))
