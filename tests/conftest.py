@@ -61,6 +61,19 @@ BEATING_FREE = dict(Sp=4.0, mu_a=5820.0, Nf=41, Nh=80, dt=2e-3, save_every=5, pe
 BEATING_T_END = 22.0
 
 
+def loaded_run(tmp_path_factory, name: str, params, t_end: float):
+    """Run sperm.simulate of ``params`` to ``t_end`` into a run file of the session's
+    temporary directory and return its Dataset loaded into memory (the uninterrupted
+    reference of the resume tests)."""
+    import sperm
+    from sperm import io
+
+    path = tmp_path_factory.mktemp(name) / "ref.nc"
+    sperm.simulate(params, t_end, output=path, progress=False).close()
+    with io.open_run(path) as ds:
+        return ds.load()
+
+
 def _real_run(tmp_path_factory, name: str, t_end: float, **fields):
     """Run sperm.simulate once into a run file of the session's temporary directory."""
     import sperm

@@ -176,3 +176,17 @@ def test_a_command_value_parses_back_exactly(value):
     from sperm.cli.run import option_value
 
     assert parse_float(option_value(value), "--x") == value
+
+
+@pytest.mark.parametrize("program", ["sperm", "flowviz"])
+def test_every_subcommand_prints_its_help(program, capsys):
+    """`PROGRAM COMMAND --help` exits 0 for every sub-command (a help string that argparse
+    cannot format, e.g. a bare "%", fails here and not in a user's terminal)."""
+    import importlib
+
+    cli = importlib.import_module(f"{program}.cli")
+    for command in cli.COMMANDS:
+        with pytest.raises(SystemExit) as exit_info:
+            cli.main([command, "--help"])
+        assert exit_info.value.code == 0, command
+        assert "usage:" in capsys.readouterr().out, command

@@ -46,6 +46,19 @@ def assert_tail_equal(ds, reference):
                                       err_msg=v.name)
 
 
+
+def assert_starts_at(ds, full, k):
+    """The continued run's first record is record k of the run it continues: every state
+    variable, but for the tip value of phi (and x), set again so that the discrete
+    phi_s(1) is 0 (a round-off change)."""
+    for name in ("n_plus", "n_minus", "head_center", "head_angle", "active_work",
+                 "dissipated_work"):
+        np.testing.assert_array_equal(ds[name].values[0], full[name].values[k], err_msg=name)
+    for name in ("phi", "x"):
+        np.testing.assert_array_equal(ds[name].values[0, :-1], full[name].values[k, :-1])
+        np.testing.assert_allclose(ds[name].values[0, -1], full[name].values[k, -1], rtol=0,
+                                   atol=1e-12)
+
 def test_continued_from_the_last_record_with_unchanged_params_is_the_uninterrupted_run(
         runs, capsys):
     d, full = runs
@@ -90,15 +103,7 @@ def test_continued_from_a_middle_record_starts_at_its_state_and_time(runs):
     ds = Simulation(other, initial=state, progress=False).run(t_k + 10 * INTERVAL)
     np.testing.assert_allclose(ds.time.values, t_k + np.arange(11) * INTERVAL, rtol=0,
                                atol=1e-12)
-    for name in ("n_plus", "n_minus", "head_center", "head_angle", "active_work",
-                 "dissipated_work"):
-        np.testing.assert_array_equal(ds[name].values[0], full[name].values[k], err_msg=name)
-    # phi and x too, but for the tip value of phi, set again so that the discrete
-    # phi_s(1) is 0 (a round-off change)
-    for name in ("phi", "x"):
-        np.testing.assert_array_equal(ds[name].values[0, :-1], full[name].values[k, :-1])
-        np.testing.assert_allclose(ds[name].values[0, -1], full[name].values[k, -1], rtol=0,
-                                   atol=1e-12)
+    assert_starts_at(ds, full, k)
     np.testing.assert_array_equal(ds.mu_a.values, 6500.0)
     assert ds.attrs["continued_with"] == "state"
     assert ds.attrs["continued_changes"] == "mu_a"
@@ -275,13 +280,7 @@ def test_continued_with_another_scheme_starts_at_the_state_and_records_the_schem
     assert ds.attrs["continued_from_time"] == state.time
     np.testing.assert_array_equal(ds.time.values, full.time.values[state.record:])
     k = state.record
-    for name in ("n_plus", "n_minus", "head_center", "head_angle", "active_work",
-                 "dissipated_work"):
-        np.testing.assert_array_equal(ds[name].values[0], full[name].values[k], err_msg=name)
-    for name in ("phi", "x"):
-        np.testing.assert_array_equal(ds[name].values[0, :-1], full[name].values[k, :-1])
-        np.testing.assert_allclose(ds[name].values[0, -1], full[name].values[k, -1], rtol=0,
-                                   atol=1e-12)
+    assert_starts_at(ds, full, k)
     ref = full.phi.values[k:]
     gap = np.abs(ds.phi.values - ref).max() / np.abs(ref).max()
     sbdf3 = Simulation(PARAMS, initial=io.state_at(d / "half.nc", state.time),

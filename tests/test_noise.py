@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 import pytest
+from conftest import loaded_run
+from test_resume import assert_same_run as assert_close_run
 
 import sperm
 from flowviz.runfile.contract import TIME_SERIES
@@ -162,18 +164,12 @@ OPTIONS = ["--Sp", "4", "--mu-a", "5820", "--nf", "21", "--nh", "80", "--dt", "2
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The uninterrupted noisy run to T_END (SBDF3 at fixed steps), in memory."""
-    path = tmp_path_factory.mktemp("noisy") / "ref.nc"
-    sperm.simulate(NOISY, T_END, output=path, progress=False).close()
-    with io.open_run(path) as ds:
-        return ds.load()
+    return loaded_run(tmp_path_factory, "noisy", NOISY, T_END)
 
 
 def assert_same_run(path, reference):
-    with io.open_run(path) as ds:
-        np.testing.assert_array_equal(ds.time.values, reference.time.values)
-        for v in TIME_SERIES:
-            np.testing.assert_array_equal(ds[v.name].values, reference[v.name].values,
-                                          err_msg=v.name)
+    """Every saved variable of the run file equals the reference's, bit for bit."""
+    assert_close_run(path, reference, atol=0.0)
 
 
 def test_noisy_run_stopped_and_resumed_is_the_uninterrupted_run(tmp_path, reference):

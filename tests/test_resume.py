@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import loaded_run
 
 import sperm
 from flowviz.runfile.contract import TIME_SERIES
@@ -32,10 +33,7 @@ OPTIONS = ["--Sp", "4", "--mu-a", "5820", "--nf", "21", "--nh", "80", "--dt", "2
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The uninterrupted run to T_END (Python API), loaded into memory."""
-    path = tmp_path_factory.mktemp("ref") / "ref.nc"
-    sperm.simulate(PARAMS, T_END, output=path, progress=False).close()
-    with io.open_run(path) as ds:
-        return ds.load()
+    return loaded_run(tmp_path_factory, "ref", PARAMS, T_END)
 
 
 def assert_same_run(path, reference, atol=1e-12):

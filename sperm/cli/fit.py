@@ -21,16 +21,18 @@ from sperm.cli._args import parse_float
 from sperm.cli.run import parse_count
 from sperm.params import ParameterError
 
+#: the command's description (``sperm fit --help``)
+DESCRIPTION = ("Fit (Sp, mu_a) to a measured beat: any two of frequency, head amplitude and "
+               "speed, or all three. First guess on a stored sweep map (bilinear in (Sp, "
+               "ln mu_a) on its beating cells), then, with --refine, least squares on runs. "
+               "Exit status 1: no (Sp, mu_a) of the map makes the beat (the nearest one is "
+               "printed).")
+
 
 def add_parser(subparsers) -> None:
     """Register ``sperm fit`` (see sperm.cli)."""
-    p = subparsers.add_parser(
-        "fit", help="the (Sp, mu_a) of a measured beat (frequency, amplitude, speed)",
-        description="Fit (Sp, mu_a) to a measured beat: any two of frequency, head amplitude "
-        "and speed, or all three. First guess on a stored sweep map (bilinear in (Sp, ln mu_a) "
-        "on its beating cells), then, with --refine, least squares on runs. Exit status 1: "
-        "no (Sp, mu_a) of the map makes the beat (the nearest one is printed).",
-    )
+    p = subparsers.add_parser("fit", description=DESCRIPTION, help="the (Sp, mu_a) of a "
+                              "measured beat (frequency, amplitude, speed)")
     p.add_argument("--frequency", help="beat frequency (Hz)")
     amp = p.add_mutually_exclusive_group()
     amp.add_argument("--amplitude", help="head amplitude (units of the flagellum length L)")
@@ -47,7 +49,7 @@ def add_parser(subparsers) -> None:
     for name in ("frequency", "amplitude", "speed"):
         p.add_argument(f"--{name}-err", dest=f"{name}_err",
                        help=f"uncertainty of the {name}, in its units (default "
-                       f"{DEFAULT_RELATIVE_ERROR:.0%} of it)")
+                       f"{DEFAULT_RELATIVE_ERROR * 100:g} %% of it)")
     p.add_argument("--map", default=None,
                    help=f"sweep summary.nc of (Sp, mu_a) (default: the packaged {PACKAGED_MAP}, "
                    "the gallery's rest map)")

@@ -47,8 +47,7 @@ PARAM_OPTIONS = (
     ("--eta", "eta", "duty ratio eta, in (0, 1)"),
     ("--fbar", "fbar", "fbar = f0 / fc, >= 0"),
     ("--D", "D", "motor diffusivity (L^2 / tau0), >= 0"),
-    ("--Lambda", "Lambda", "strength of the motors' noise, <xi xi'> = 2 Lambda delta(s - s') "
-     "delta(t - t') (L / tau0), >= 0; > 0 needs --tol 0"),
+    ("--Lambda", "Lambda", "motor noise, the PRL's Eq. (6) (L / tau0), >= 0; > 0 needs --tol 0"),
     ("--epsilon", "epsilon", "slenderness a / L, in (0, 0.1]"),
     ("--nf", "Nf", "flagellum grid points, >= 11"),
     ("--nh", "Nh", "head elements: 80, 320, 1280 or 5120"),
