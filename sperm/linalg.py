@@ -133,13 +133,13 @@ def schur_inverse(D, C, Z):
 
 
 @njit(cache=True)
-def bordered(z, Z, C, schur):
+def bordered(z, Z, C, schur, r):
     """The solution of the bordered system from its banded part z = A^-1 rhs: the border
-    unknowns b = -(D - C Z)^-1 C z (border rows with a zero right-hand side; ``schur``
-    from :func:`schur_inverse`, C = 0 and schur = 0 for no border) and the banded
-    unknowns z - Z b. Returns (b (3,), z - Z b)."""
+    unknowns b = (D - C Z)^-1 (r - C z) (r (3,) the border rows' right-hand side, zero
+    for one body in the fluid; ``schur`` from :func:`schur_inverse`, C = 0 and schur = 0
+    for no border) and the banded unknowns z - Z b. Returns (b (3,), z - Z b)."""
     cz = C @ z
-    border = -(schur @ cz)
+    border = schur @ (r - cz)
     return border, z - Z @ border
 
 

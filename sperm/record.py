@@ -14,7 +14,7 @@ from sperm.hydro.coupling import ez_cross
 __all__ = ["record_state"]
 
 
-def record_state(body, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:
+def record_state(body, y: np.ndarray, u_d: np.ndarray, incident=None) -> dict[str, np.ndarray]:
     """Every per-step contract variable (flowviz.runfile.contract.TIME_SERIES) at state y.
 
     ``body`` a sperm.swimmer.Swimmer: its instantaneous solve (gamma = 0,
@@ -22,13 +22,16 @@ def record_state(body, y: np.ndarray, u_d: np.ndarray) -> dict[str, np.ndarray]:
     border rows evaluated at y; forces, velocities and the energy budget (docs/model.md
     section 8b) all belong to it, with the activity mu_a in force (Swimmer.set_time).
     The dissipation is the power on the fluid of the flagellum and of the head's
-    surface, int f_f . v ds + sum_e a_e f_h,e . v_h,e.
+    surface, int f_f . v ds + sum_e a_e f_h,e . v_h,e. ``incident``: the flow of other
+    bodies at the head's collocation points (Swimmer.targets, lab frame; None for one
+    body), in the head's no-slip and its force and torque balances (Swimmer.head_load);
+    their flow at the flagellum is part of u_d.
     """
     y = np.ascontiguousarray(y, dtype=np.float64)
     phi, n_plus, n_minus, x0 = body.unpack(y)
-    sol = body.instantaneous(y, u_d)
+    sol = body.instantaneous(y, u_d, body.head_load(phi[0], incident))
     R = sol.rotation
-    f_head = body.head_traction(sol) @ R.T
+    f_head = body.head_traction(sol, incident=incident) @ R.T
     delta_dot = dynein.sliding_rate(sol.phi_dot)
     v = flagellum.velocity(phi, sol.phi_dot, sol.base_velocity)
     v_head = sol.base_velocity + sol.omega * ez_cross(body.arm @ R.T)

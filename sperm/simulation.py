@@ -30,7 +30,7 @@ from sperm.record import record_state
 from sperm.steppers import Stepper, StepSizeError, get_scheme
 from sperm.swimmer import Swimmer
 
-__all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "simulate"]
+__all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "initial_disturbance", "simulate"]
 
 #: records between flushes of the run file by default
 FLUSH_EVERY = 50
@@ -59,6 +59,37 @@ def _state_summary(y, lag, lo, hi):
             return False, 0.0, 0.0
     n = y[lo:hi]
     return True, n.min(), n.max()
+
+
+def initial_disturbance(sw: Swimmer, y0: np.ndarray) -> np.ndarray:
+    """Self-consistent u^d(0) = K[f_f] + H[f_h] of the initial state (docs §8.3).
+
+    Fixed-point iteration of the lagged loop (gain below 1 in modulus), so that
+    the first steps carry no O(1) error in u^d (which would cost an order). If it
+    does not converge (a loop gain >= 1, which the lagged scheme could not step
+    either), the start falls back to the paper's u^d(0) = 0 with a
+    RuntimeWarning: the run starts, and the blow-up guard reports a diverging loop.
+    """
+    u = np.zeros((sw.nf, 3))
+    if not sw.nonlocal_:
+        return u
+    phi, n_plus, n_minus, x0 = sw.unpack(y0)
+    system = sw.system(phi, n_plus, n_minus, x0)
+    for _ in range(DISTURBANCE_MAXITER):
+        sol = sw.solve_system(system, u, system.phi)
+        new = sw.disturbance(sol, sw.head_traction(sol))
+        change = np.abs(new - u).max()
+        u = new
+        if change <= DISTURBANCE_TOL * max(np.abs(u).max(), 1e-300):
+            return sw.lag_of(sol, u)
+    warnings.warn(
+        f"the disturbance velocity at t = 0 did not converge in {DISTURBANCE_MAXITER} "
+        f"iterations (last change {change:.3g}) at Nf = {sw.params.Nf}, "
+        f"Nh = {sw.params.Nh}; starting with u^d(0) = 0 (the paper's start)",
+        RuntimeWarning,
+        stacklevel=4,
+    )
+    return sw.lag_of(sol, np.zeros((sw.nf, 3)))
 
 
 class SimulationError(RuntimeError):
@@ -119,40 +150,31 @@ class Simulation:
         initial: dict[str, Any] | None = None,
         _checkpoint: dict[str, Any] | None = None,
     ) -> None:
-        if not isinstance(params, Params):
-            raise TypeError(f"params must be a sperm.Params, got {type(params).__name__}")
         checks.integer("flush_every", flush_every, 1)
+        self.swimmer = self._problem(params)
         self.params = params
         self.flush_every = flush_every
         self.progress = progress
-        self.swimmer = Swimmer(params)
         self.scheme = get_scheme(params.scheme)
         #: global attributes recording a continued start (RunState.attrs), else empty
         self.start_attrs: dict[str, Any] = {}
-        works = np.zeros(2)
+        works = np.zeros((2, *self._work_shape))
         checkpoint = _checkpoint
         if isinstance(initial, RunState):
             checkpoint, works = self._continuation(initial)
-        sw = self.swimmer
         # the multirate lag carries the border sums too (§8.7), but not where a
         # checkpoint holds u^d alone (one without the border sums, e.g. of lag_interval = 0):
         # such a run continues with its border rows evaluated every step, as it was computed
         old_lag = checkpoint is not None and np.shape(checkpoint.get("disturbance", ()))[1:2] \
             == (params.Nf,)
-        sw.border_lag = (BORDER_LAG and params.lag_interval > 0.0 and sw.free and sw.nonlocal_
-                         and not old_lag)
+        self._set_border_lag(BORDER_LAG and params.lag_interval > 0.0 and not old_lag)
         if checkpoint is not None:
             history, sizes, controller, self.step_count, self._time = self._restore(checkpoint)
             lag_points = self._restore_lag_points(checkpoint)
             lag_next = self._restore_lag_next(checkpoint)
             self._work = np.array(checkpoint["work"], dtype=np.float64)
         else:
-            if initial is None:
-                y0 = initial_state(params, self.swimmer)
-            elif isinstance(initial, RunState):
-                y0 = self._initial(vars(initial))
-            else:
-                y0 = self._initial(initial)
+            y0 = self._start(initial)
             self._time = initial.time if isinstance(initial, RunState) else 0.0
             self.swimmer.set_time(self._time)
             history, sizes, controller = [(y0, self._initial_disturbance(y0))], [], [None, None]
@@ -170,7 +192,7 @@ class Simulation:
                                lag_tol=params.lag_tol, lag_next=lag_next)
         self.swimmer.set_time(self._time)
         if self._work is None:
-            first = record_state(self.swimmer, *history[0])
+            first = self._record_of(*history[0])
             self._work = np.array([*works, first["active_power"], first["dissipation"]])
         self.output = None if output is None else Path(output)
         self._records: list[tuple[float, dict[str, np.ndarray]]] = []
@@ -180,6 +202,37 @@ class Simulation:
             self._open_writer(overwrite=overwrite, resume=resume)
 
     # -- construction ---------------------------------------------------------------
+    def _problem(self, params) -> Swimmer:
+        """The stepper's problem of ``params``: its Swimmer (sperm.group: several bodies)."""
+        if not isinstance(params, Params):
+            raise TypeError(f"params must be a sperm.Params, got {type(params).__name__}")
+        return Swimmer(params)
+
+    def _set_border_lag(self, wanted: bool) -> None:
+        """Whether the lag carries the border sums (§8.7): ``wanted`` and the swimmer free
+        and nonlocal (the one kind with border sums)."""
+        sw = self.swimmer
+        sw.border_lag = wanted and sw.free and sw.nonlocal_
+
+    def _start(self, initial) -> np.ndarray:
+        """y(0) of a start that takes no checkpoint over: the seeded initial state, or that
+        of ``initial`` (a dict or a RunState)."""
+        if initial is None:
+            return initial_state(self.params, self.swimmer)
+        return self._initial(vars(initial) if isinstance(initial, RunState) else initial)
+
+    def _record_of(self, y: np.ndarray, lag: np.ndarray) -> dict[str, np.ndarray]:
+        """The instantaneous record variables at the state y with the lagged quantity lag."""
+        return record_state(self.swimmer, y, lag)
+
+    #: the shape of each accumulated work and power: one body's numbers
+    _work_shape: tuple[int, ...] = ()
+
+    @property
+    def _state_size(self) -> int:
+        """Length of the state vector, 3 Nf + 3."""
+        return 3 * self.params.Nf + 3
+
     def _continuation(self, state: RunState) -> tuple[dict[str, Any] | None, np.ndarray]:
         """(the checkpoint to take over or None, the works to start from) of a RunState."""
         if state.params.Nf != self.params.Nf:
@@ -214,35 +267,8 @@ class Simulation:
         return self.swimmer.pack(project_tip(out[0]), *out[1:])
 
     def _initial_disturbance(self, y0: np.ndarray) -> np.ndarray:
-        """Self-consistent u^d(0) = K[f_f] + H[f_h] of the initial state (docs §8.3).
-
-        Fixed-point iteration of the lagged loop (gain below 1 in modulus), so that
-        the first steps carry no O(1) error in u^d (which would cost an order). If it
-        does not converge (a loop gain >= 1, which the lagged scheme could not step
-        either), the start falls back to the paper's u^d(0) = 0 with a
-        RuntimeWarning: the run starts, and the blow-up guard reports a diverging loop.
-        """
-        sw = self.swimmer
-        u = np.zeros((sw.nf, 3))
-        if not sw.nonlocal_:
-            return u
-        phi, n_plus, n_minus, x0 = sw.unpack(y0)
-        system = sw.system(phi, n_plus, n_minus, x0)
-        for _ in range(DISTURBANCE_MAXITER):
-            sol = sw.solve_system(system, u, system.phi)
-            new = sw.disturbance(sol, sw.head_traction(sol))
-            change = np.abs(new - u).max()
-            u = new
-            if change <= DISTURBANCE_TOL * max(np.abs(u).max(), 1e-300):
-                return sw.lag_of(sol, u)
-        warnings.warn(
-            f"the disturbance velocity at t = 0 did not converge in {DISTURBANCE_MAXITER} "
-            f"iterations (last change {change:.3g}) at Nf = {self.params.Nf}, "
-            f"Nh = {self.params.Nh}; starting with u^d(0) = 0 (the paper's start)",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-        return sw.lag_of(sol, np.zeros((sw.nf, 3)))
+        """Self-consistent u^d(0) of the initial state (:func:`initial_disturbance`)."""
+        return initial_disturbance(self.swimmer, y0)
 
     def _lags_of(self, values: np.ndarray, levels: int) -> np.ndarray | None:
         """A checkpoint's lagged quantities (levels, rows, 3) as this run uses them, or
@@ -292,7 +318,7 @@ class Simulation:
             )
         state = np.asarray(checkpoint["state"], dtype=np.float64)
         lag = np.asarray(checkpoint["disturbance"], dtype=np.float64)
-        ny = 3 * p.Nf + 3
+        ny = self._state_size
         lags = self._lags_of(lag, state.shape[0]) if state.ndim == 2 else None
         if lags is None or state.shape[1] != ny:
             raise ValueError(
@@ -354,9 +380,9 @@ class Simulation:
         since t = 0 (docs/model.md §8b).
         """
         self.swimmer.set_time(self.time)
-        out = record_state(self.swimmer, self.stepper.y, self.stepper.lag)
-        out["active_work"] = np.float64(self._work[0])
-        out["dissipated_work"] = np.float64(self._work[1])
+        out = self._record_of(self.stepper.y, self.stepper.lag)
+        out["active_work"] = self._work[0].copy()  # one number per body, kept as it is now
+        out["dissipated_work"] = self._work[1].copy()
         return out
 
     def checkpoint(self) -> dict[str, Any]:
@@ -393,11 +419,10 @@ class Simulation:
         """SimulationError if the state is not finite, the motor fractions left their
         bounds, or (every CONTACT_EVERY steps, or if ``contact``) the flagellum entered
         the head."""
-        nf = self.params.Nf
         bad = None
         if contact is None:
             contact = self.step_count % CONTACT_EVERY == 0
-        finite, n_min, n_max = _state_summary(self.stepper.y, self.stepper.lag, nf, 3 * nf)
+        finite, n_min, n_max = self._summary()
         if not finite:
             bad = "the state is not finite"
         else:
@@ -408,6 +433,11 @@ class Simulation:
                 bad = self._contact()
         if bad is not None:
             raise SimulationError(self._blowup_message(bad))
+
+    def _summary(self) -> tuple[bool, float, float]:
+        """(state and lag finite, min and max of the motor fractions) of the newest level."""
+        nf = self.params.Nf
+        return _state_summary(self.stepper.y, self.stepper.lag, nf, 3 * nf)
 
     def _contact(self) -> str | None:
         """What is wrong if the flagellum is inside the head at the newest state, else None."""

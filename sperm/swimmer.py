@@ -85,13 +85,14 @@ def _rate_tail(y_expl, phi_dot, v0, n_plus, n_minus, n, f, h, model):
 
 
 @njit(cache=True)
-def _rate_core(y_star, y_expl, h, u_d, P, R, model):
+def _rate_core(y_star, y_expl, h, u_d, P, load, R, model):
     """:meth:`Swimmer.rate` in one compiled call (docs/model.md sections 7, 8): at the state
     y_star = (phi, n_plus, n_minus, x0) the banded system with gamma = h, LU-factorised
     (sperm.system.factorised_system), the right-hand side (sperm.system.right_hand_side,
     the disturbance u_d and the shape phi_expl = y_expl[:Nf]) solved with the border
     columns B (sperm.linalg.band_solve), the border rows of the sums P
-    (sperm.system.border_rows; none for the clamp), the unknowns (sperm.system.unknowns)
+    (sperm.system.border_rows; none for the clamp) with the right-hand side ``load`` (3,)
+    (:meth:`Swimmer.head_load`; zero for one body), the unknowns (sperm.system.unknowns)
     and the motors, powers and dy/dt (:func:`_rate_tail`), as :meth:`Swimmer.system`,
     :meth:`Swimmer.solve_system` and the tail do them one by one; R = R(phi(0)),
     ``model`` the :class:`RateModel`. Returns (info, phi_s, t, n, x, dy/dt, P_a, P_d, T, N,
@@ -118,8 +119,8 @@ def _rate_core(y_star, y_expl, h, u_d, P, R, model):
     Z = np.ascontiguousarray(solved[:, :k])
     z = solved[:, k].copy()
     C, schur = border_rows(P, t, n, x, x0, phi_s, R, assembly, model.border, Z)
-    tension, normal_force, phi_dot, border, f, v0 = unknowns(z, Z, C, schur, t, n, phi_s,
-                                                             assembly.d1w)
+    tension, normal_force, phi_dot, border, f, v0 = unknowns(z, Z, C, schur, load, t, n,
+                                                             phi_s, assembly.d1w)
     ydot, p_a, p_d = _rate_tail(y_expl, phi_dot, v0, n_plus, n_minus, n, f, h, model)
     return info, phi_s, t, n, x, ydot, p_a, p_d, tension, normal_force, phi_dot, border, f, v0
 
@@ -196,6 +197,8 @@ class Swimmer:
         self.model = RateModel(assembly, border, dynein.kinetics(params), self.energy_weight)
         #: the border sums of a clamped filament, which has no border rows: empty
         self._no_sums = np.zeros((3, 0, 3))
+        #: the border rows' right-hand side of one body in the fluid (:meth:`head_load`)
+        self._no_load = np.zeros(3)
         self.last_solution: Solution | None = None
         #: whether the lagged quantity of the time step carries the border sums P_k too,
         #: extrapolated in time between evaluations as u^d is (docs/model.md §8.7); set
@@ -272,6 +275,12 @@ class Swimmer:
         return np.nonzero(_inside_head(phi, x0, self._d1.weights, self.junction,
                                        self._semi_axes))[0]
 
+    def inside_head(self, points: np.ndarray, phi: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """Whether each of the points (M, 3), lab frame, lies inside the head's spheroid
+        at the shape phi with junction x0 (the body frame of :meth:`head_contact`)."""
+        body = (np.asarray(points, dtype=np.float64) - x0) @ rotation(phi[0]) + self.junction
+        return np.sum((body / self._semi_axes) ** 2, axis=1) < 1.0
+
     def head_center(self, phi: np.ndarray, x0: np.ndarray) -> np.ndarray:
         """Centre of the head x0 - a1 t(0), lab frame (3,)."""
         return x0 - self.junction[0] * flagellum.tangent(phi[0])
@@ -340,7 +349,7 @@ class Swimmer:
                               self.model.assembly)
         z = band_solve(sys_.lu, self.band.kl, self.band.ku, sys_.piv, rhs[:, None]).ravel()
         tension, normal_force, phi_dot, border, f_flagellum, base_velocity = unknowns(
-            z, sys_.Z, sys_.C, sys_.schur, t, n, phi_s, self._d1.weights)
+            z, sys_.Z, sys_.C, sys_.schur, self._no_load, t, n, phi_s, self._d1.weights)
         return Solution(phi=sys_.phi, x0=sys_.x0, x=sys_.x, t=t, n=n, phi_s=phi_s,
                         tension=tension, normal_force=normal_force, phi_dot=phi_dot,
                         v_t0=float(border[0]), v_n0=float(border[1]),
@@ -448,31 +457,49 @@ class Swimmer:
         and keeps the solution in ``last_solution`` and its powers in ``last_powers``.
         """
         u_d, border = self.split_lag(lag)
-        sol, ydot, p_a, p_d = self._solved(y_star, y_expl, float(h), u_d, border)
+        sol, ydot, p_a, p_d = self.solved(y_star, y_expl, float(h), u_d, border)
         self.last_solution = sol
         self.last_powers = (p_a, p_d)
         return ydot, lambda: self.lag_of(sol, self.disturbance(sol, self.head_traction(sol,
                                                                                        "single")))
 
-    def instantaneous(self, y: np.ndarray, u_d: np.ndarray) -> Solution:
+    def instantaneous(self, y: np.ndarray, u_d: np.ndarray, load=None) -> Solution:
         """The instantaneous solve (gamma = 0) at the state y with the disturbance u_d (or a
-        lagged quantity, :meth:`split_lag`), the border rows evaluated at y: the solution
-        that sperm.record records."""
+        lagged quantity, :meth:`split_lag`), the border rows evaluated at y, ``load`` as
+        in :meth:`solved`: the solution that sperm.record records."""
         y = np.ascontiguousarray(y, dtype=np.float64)
-        return self._solved(y, y, 0.0, self.split_lag(u_d)[0], None)[0]
+        return self.solved(y, y, 0.0, self.split_lag(u_d)[0], None, load)[0]
 
-    def _solved(self, y_star, y_expl, h: float, u_d, border):
+    def head_load(self, phi0: float, incident) -> np.ndarray:
+        """The border rows' right-hand side of a flow incident on the head, (3,).
+
+        With u_ext at the collocation points (:meth:`targets`, lab frame) the head's
+        tractions f_h = A_hh^-1 [S (rigid) - A_hf f_f - u_ext] exert the force and
+        torque q_k . (S (rigid) - A_hf f_f) - q_k . u_ext, so that the cell's force
+        and torque balances (docs/model.md §7.3) gain q_k . R^T u_ext on their
+        right-hand side, R = R(phi0) the head's orientation (the functionals q_k of
+        HeadCoupling, body frame). Zero for a clamped filament (no border rows) and
+        for ``incident`` None (one body in the fluid).
+        """
+        if incident is None or not self.free:
+            return self._no_load
+        body = np.asarray(incident, dtype=np.float64) @ rotation(phi0)
+        return np.einsum("kij,ij->k", self.coupling.q, body)
+
+    def solved(self, y_star, y_expl, h: float, u_d, border, load=None):
         """(Solution, dy/dt, P_a, P_d) of the linearly implicit step at y_star with u_d
         (Nf, 3) and the border sums ``border`` (None: evaluated at y_star), in one
         compiled call (:func:`_rate_core`); h = 0 and y_expl = y_star give the
-        instantaneous solve of :meth:`solve` (gamma = 0)."""
+        instantaneous solve of :meth:`solve` (gamma = 0). ``load`` (3,) the border
+        rows' right-hand side of :meth:`head_load` (None: zero, one body)."""
         phi, _, _, x0 = self.unpack(y_star)
         R = rotation(phi[0])
         if border is None:  # the sums at this state: its points x first
             border = (self.coupling.border_sums(R, frame(phi, x0, self._d1.weights)[3], x0)
                       if self.free else self._no_sums)
         info, phi_s, t, n, x, ydot, p_a, p_d, tension, normal_force, phi_dot, v, f, v0 = \
-            _rate_core(y_star, y_expl, h, u_d, border, R, self.model)
+            _rate_core(y_star, y_expl, h, u_d, border, self._no_load if load is None else load,
+                       R, self.model)
         if info != 0:
             raise np.linalg.LinAlgError(SINGULAR.format(info - 1))
         sol = Solution(phi=phi, x0=x0, x=x, t=t, n=n, phi_s=phi_s, tension=tension,

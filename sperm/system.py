@@ -330,16 +330,18 @@ def right_hand_side(u_d, t, n, phi_s, phi_e, active, assembly):
 
 
 @njit(cache=True)
-def unknowns(z, Z, C, schur, t, n, phi_s, d1w):
+def unknowns(z, Z, C, schur, load, t, n, phi_s, d1w):
     """The border unknowns and the forces of a banded solution z = A^-1 rhs (docs §7.1).
 
-    border and z - Z border by sperm.linalg.bordered (C = 0, schur = 0: the clamp,
+    border and z - Z border by sperm.linalg.bordered with the border rows' right-hand
+    side ``load`` (3,) (the head's q_k . u_ext of a flow incident from other bodies,
+    sperm.swimmer.Swimmer.head_load; zero for one body) (C = 0, schur = 0: the clamp,
     border 0); T, N, phidot from the interleaved z with phidot_0 = border[2],
     f_f = (D1 T - N phi_s) t + (D1 N + T phi_s) n and the base velocity
     v(0) = v_t0 t(0) + v_n0 n(0). Returns (T, N, phidot, border, f_f, v(0)).
     """
     nf = phi_s.shape[0]
-    border, z = bordered(z, Z, C, schur)
+    border, z = bordered(z, Z, C, schur, load)
     tn = np.empty((2, nf))
     phi_dot = np.empty(nf)
     for i in range(nf):

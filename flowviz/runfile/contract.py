@@ -24,12 +24,15 @@ import numpy as np
 
 __all__ = [
     "AXES",
+    "BODY_DIM",
     "CONVENTIONS",
     "COORDINATES",
     "DIMENSIONS",
     "FORMAT_ATTR",
     "FORMAT_READ",
     "FORMAT_VERSION",
+    "N_BODIES_ATTR",
+    "PER_BODY_STATIC",
     "REQUIRED",
     "REQUIRED_ATTRS",
     "SCALES",
@@ -43,6 +46,7 @@ __all__ = [
     "check_format",
     "check_run",
     "coordinates",
+    "dims_of",
     "quantity",
     "rotation_z",
     "run_attrs",
@@ -53,9 +57,17 @@ __all__ = [
 #: summaries, hysteresis loops, flow fields)
 CONVENTIONS = "CF-1.10"
 #: version of the run file layout, written into every new file
-FORMAT_VERSION = 2
-#: the versions read (check_format): version 1 is version 2 without ``head_centroids``
-FORMAT_READ = (1, 2)
+FORMAT_VERSION = 3
+#: the versions read (check_format): version 1 is version 2 without ``head_centroids``;
+#: version 3 adds the files of several bodies (a ``body`` dimension, :func:`dims_of`),
+#: its files of one body being those of version 2
+FORMAT_READ = (1, 2, 3)
+#: the dimension of the bodies of a run of several in one fluid (docs/dataset.md)
+BODY_DIM = "body"
+#: global attribute holding the number of bodies of a run of several (absent: one body)
+N_BODIES_ATTR = "n_bodies"
+#: the static variables that belong to each body (a ``body`` axis first in a run of several)
+PER_BODY_STATIC = ("head_vertices", "head_area", "head_centroids")
 #: global attribute holding FORMAT_VERSION
 FORMAT_ATTR = "sperm_run_format"
 #: the labels of the vector components (coordinate ``xyz``)
@@ -80,6 +92,7 @@ DIMENSIONS = {
     "corner": "the three vertices of a triangle",
     "xyz": "vector component",
     "xyz_strlen": "length of a label of ``xyz`` (1: its labels are characters)",
+    BODY_DIM: "the bodies of a run of several in one fluid (absent in a run of one)",
 }
 
 
@@ -217,6 +230,17 @@ REQUIRED = tuple(n for n, v in VARIABLES.items() if v.required)
 REQUIRED_ATTRS = ("Sp", "mu_a", "xi_perp", "xi_par", "Nf", "Nh", "dt", "base", "head_rule")
 
 
+def dims_of(v: Variable, bodies: bool) -> tuple[str, ...]:
+    """The dimensions of the contract variable ``v`` in a run file: ``v.dims``, and in a run
+    of several bodies (``bodies``) with ``body`` after ``time`` for a time series and
+    first for a static variable of :data:`PER_BODY_STATIC`."""
+    if not bodies:
+        return v.dims
+    if v.dims[:1] == ("time",):
+        return ("time", BODY_DIM, *v.dims[1:])
+    return (BODY_DIM, *v.dims) if v.name in PER_BODY_STATIC else v.dims
+
+
 class RunFileError(ValueError):
     """A file that is not a run file of the contract, or lacks part of it."""
 
@@ -312,10 +336,12 @@ def check_run(ds, *, need=None, source: str = "dataset") -> None:
     have = set(getattr(ds, "variables", {}))
     missing = [n for n in names if n not in have]
     wrong = []
-    for n in names:
-        if n in have and tuple(ds[n].dims) != VARIABLES[n].dims:
-            wrong.append(f"{n}{tuple(ds[n].dims)} (expected {VARIABLES[n].dims})")
     attrs = getattr(ds, "attrs", {})
+    bodies = N_BODIES_ATTR in attrs
+    for n in names:
+        expected = dims_of(VARIABLES[n], bodies)
+        if n in have and tuple(ds[n].dims) != expected:
+            wrong.append(f"{n}{tuple(ds[n].dims)} (expected {expected})")
     missing_attrs = [a for a in REQUIRED_ATTRS if a not in attrs] if need is None else []
     if missing or wrong or missing_attrs:
         parts = []

@@ -56,8 +56,10 @@ __all__ = [
     "finish_block",
     "kernel_frame",
     "measure_double_kernels",
+    "pack_segments",
     "pack_sources",
     "serial_and_parallel",
+    "serial_cross_sum",
     "serial_segments_sum",
     "serial_sum",
     "serial_sum3",
@@ -828,6 +830,49 @@ def serial_segments_sum(t, b, packed, segment, out, exact):
         _SEGMENTS_EXACT(t, b, packed, segment, out)
     else:
         _SEGMENTS_ESTIMATE(t, b, packed, segment, out)
+
+_PAD_DOUBLE = PAD["double"]
+
+
+@njit(cache=True)
+def pack_segments(y, f, offsets):
+    """The sources y (N, 3), f (N, 3) packed segment by segment (rows offsets[k]:
+    offsets[k + 1] the segment k) for :func:`serial_segments_sum` and
+    :func:`serial_cross_sum`: (b, packed) of _pack_segments in double precision,
+    unscaled (centre 0, scale 1: coordinates below EXTENT_MAX)."""
+    return _pack_segments(y, f, offsets, _PAD_DOUBLE, np.zeros(3), 1.0)
+
+
+@njit(cache=True)
+def serial_cross_sum(t, group, b, packed, out, exact):
+    """The Stokeslet sums at targets from every segment of the sources but their own:
+    u_i = sum_{k != group[i]} sum_{j in k} G(x_i - y_j) f_j, serial, double precision.
+
+    t (M, 3) targets, group (M,) the segment each belongs to, b and packed the
+    sources packed by :func:`pack_segments` (a segment: one body's point forces),
+    out (M, 3). The sum of several bodies in one fluid at each body from the others
+    (sperm.group; the pairs within a body are that body's own operators, so none
+    is counted twice); ``exact`` picks the kernel (:func:`double_exact`). Per segment
+    the arithmetic of :func:`serial_sum`; the segments are added in order."""
+    for i in range(t.shape[0]):
+        u0 = 0.0
+        u1 = 0.0
+        u2 = 0.0
+        for k in range(packed.shape[0] - 1):
+            if k == group[i]:
+                continue
+            s = _segment(b, packed, k)
+            if exact:
+                v0, v1, v2 = _target_sum_exact(t[i, 0], t[i, 1], t[i, 2], s)
+            else:
+                v0, v1, v2 = _target_sum_f64(t[i, 0], t[i, 1], t[i, 2], s)
+            u0 += v0
+            u1 += v1
+            u2 += v2
+        out[i, 0] = u0
+        out[i, 1] = u1
+        out[i, 2] = u2
+
 
 # --------------------------------------------------------------------------------------
 # The double-precision kernel of this CPU

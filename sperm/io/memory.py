@@ -12,7 +12,14 @@ from typing import Any
 
 import numpy as np
 
-from flowviz.runfile.contract import STATIC, TIME_SERIES, coordinates, run_attrs
+from flowviz.runfile.contract import (
+    BODY_DIM,
+    STATIC,
+    TIME_SERIES,
+    coordinates,
+    dims_of,
+    run_attrs,
+)
 from flowviz.stokes.rules import CURVED_HEAD_RULE
 from sperm.params import Params
 
@@ -26,8 +33,9 @@ def records_dataset(params: Params, static: Mapping[str, np.ndarray],
 
     Parameters
     ----------
-    params : sperm.Params
-        The run's parameters (the global attributes, Params.to_attrs).
+    params : sperm.Params or sperm.group.GroupParams
+        The run's parameters (the global attributes, Params.to_attrs); a GroupParams
+        gives the layout of several bodies (a ``body`` axis, docs/dataset.md).
     static : mapping
         ``s`` and the STATIC variables of the contract (``Simulation.static()``).
     records : sequence of (time, record)
@@ -42,14 +50,19 @@ def records_dataset(params: Params, static: Mapping[str, np.ndarray],
     import xarray as xr
 
     times = np.array([t for t, _ in records], dtype=np.float64)
+    bodies = hasattr(params, "n_bodies")
     data = {}
     for var in TIME_SERIES:
         values = np.array([rec[var.name] for _, rec in records], dtype=np.float64)
         values = values.reshape((len(records), *values.shape[1:]))
-        data[var.name] = (var.dims, values, var.attrs)
+        data[var.name] = (dims_of(var, bodies), values, var.attrs)
     for var in STATIC:
-        data[var.name] = (var.dims, static[var.name], var.attrs)
+        data[var.name] = (dims_of(var, bodies), static[var.name], var.attrs)
     attrs = dict(run_attrs(params.to_attrs(), head_rule=CURVED_HEAD_RULE,
                            title="sperm swimmer run (in memory)"), **extra_attrs)
     attrs = {k: (int(v) if isinstance(v, bool) else v) for k, v in attrs.items()}
-    return xr.Dataset(data, coords=coordinates(times, static["s"]), attrs=attrs)
+    coords = coordinates(times, static["s"])
+    if bodies:
+        coords[BODY_DIM] = (BODY_DIM, np.arange(params.n_bodies, dtype=np.int32),
+                            {"long_name": "index of the body"})
+    return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -1,0 +1,198 @@
+"""Several bodies in one fluid (sperm.group, sperm.group_run; issue 27)."""
+
+import numpy as np
+import pytest
+
+import sperm
+from flowviz.runfile.contract import TIME_SERIES
+from sperm.group import Body, Group, GroupParams
+from sperm.group_run import GroupSimulation
+from sperm.params import ParameterError
+
+#: a coarse free swimmer and a clamped filament of the 2019 PRF's kind (docs/model.md §15.7)
+FREE = sperm.Params(Sp=4, mu_a=5820, Nf=31, Nh=80, perturbation=0.05)
+CLAMPED = sperm.Params(Sp=5.9049, mu_a=11000, base="clamped", zeta=0.3, D=0, epsilon=0.004,
+                       Nf=31, Nh=80, perturbation=0.05)
+
+
+def _one_body(body: Body, t_end: float, t_start_state):
+    """The one-body run of ``body`` from the placed state its group starts from."""
+    phi, n_plus, n_minus, x0 = np.split(t_start_state, [31, 62, 93])
+    return sperm.simulate(body.params, t_end, progress=False,
+                          initial={"phi": phi, "n_plus": n_plus, "n_minus": n_minus, "x0": x0})
+
+
+@pytest.mark.parametrize("tol", [0.0, None])
+def test_interactions_off_each_body_is_its_one_body_run(tol):
+    """t_on beyond t_end: every variable of every body equals its one-body run bit for bit.
+
+    A free swimmer and a clamped filament of other seeds and angles in one group: with
+    fixed steps and lag intervals (tol = 0, lag_tol = 0) the shared steps are each body's
+    own; with adaptive ones (tol = None) a group of one body is checked (several bodies
+    then share the steps of the max error norm, not each its own)."""
+    free, clamped = FREE.replace(lag_tol=0.0), CLAMPED.replace(lag_tol=0.0, seed=4)
+    if tol is None:
+        bodies = (Body(FREE, (0.3, 0.1, 0.0), 0.4),)
+    else:
+        bodies = (Body(free.replace(tol=0.0, dt=2e-3), (0.0, 0.0, 0.0), 0.3),
+                  Body(clamped.replace(tol=0.0, dt=2e-3), (0.0, 1.5, 0.0), -0.2, mirror=True))
+    group = GroupParams(bodies, t_on=10.0)
+    sim = GroupSimulation(group, progress=False)
+    y0 = sim.stepper.history[0][0]
+    ds = sim.run(0.2)
+    for k, body in enumerate(bodies):
+        one = _one_body(body, 0.2, y0[sim.swimmer.state_slices[k]])
+        for v in TIME_SERIES:
+            np.testing.assert_array_equal(ds[v.name].values[:, k], one[v.name].values,
+                                          err_msg=f"body {k} {v.name}")
+
+
+def _pair_flow(params: sperm.Params, d: float) -> np.ndarray:
+    """The flow of body 1 on the flagellum of body 0 of a side-by-side pair at spacing d,
+    at their (bent) start, from their instantaneous solutions (Group.cross_flows)."""
+    group = Group(GroupParams((Body(params, (0, -d / 2, 0)), Body(params, (0, d / 2, 0)))))
+    y = group.start()
+    sols, heads = [], []
+    for k, b in enumerate(group.bodies):
+        yk = y[group.state_slices[k]]
+        sols.append(b.instantaneous(yk, np.zeros((31, 3))))
+        heads.append(b.head_traction(sols[-1]))
+    return group.cross_flows(sols, heads)[0][0]
+
+
+@pytest.mark.parametrize(("params", "exponent", "d"), [
+    (CLAMPED, -1.0, (4.0, 8.0, 16.0)), (FREE, -2.0, (16.0, 32.0, 64.0))])
+def test_cross_flow_decays_as_the_far_field(params, exponent, d):
+    """The flow of one body on the other falls as 1/d for a tethered filament (it pushes
+    the fluid with a net force: a Stokeslet) and as 1/d^2 for a free swimmer (force-free:
+    a force dipole; its next multipole adds 0.12 to the slope at d = 16-32, halving with
+    each doubling of d), slopes within 6 %."""
+    d = np.array(d)
+    size = [np.abs(_pair_flow(params.replace(perturbation=0.3), x)).max() for x in d]
+    slopes = np.diff(np.log(size)) / np.diff(np.log(d))
+    assert np.all(np.abs(slopes - exponent) < 0.06 * abs(exponent)), slopes
+
+
+def test_far_flow_of_a_tethered_filament_is_the_stokeslet_of_its_thrust():
+    """At d = 32 the flow of body 1 on body 0 is G(r) F, F = sum_j w_j f_f,j the net force
+    body 1 exerts on the fluid and r from its base to body 0's nodes (the Stokeslet far
+    field, in the units of u^d: the package's G without 1/(8 pi mu)), within 5 %."""
+    p = CLAMPED.replace(perturbation=0.3)
+    d = 32.0
+    group = Group(GroupParams((Body(p, (0, -d / 2, 0)), Body(p, (0, d / 2, 0)))))
+    y = group.start()
+    sols = [b.instantaneous(y[group.state_slices[k]], np.zeros((31, 3)))
+            for k, b in enumerate(group.bodies)]
+    flow = group.cross_flows(sols, [np.zeros((80, 3))] * 2)[0][0]
+    force = group.bodies[1].w @ sols[1].f_flagellum
+    r = sols[0].x - sols[1].x[0]
+    dist = np.linalg.norm(r, axis=1)[:, None]
+    stokeslet = force / dist + r * (r @ force)[:, None] / dist**3
+    assert np.abs(flow - stokeslet).max() < 0.05 * np.abs(stokeslet).max()
+
+
+def test_coupling_effect_on_the_beat_falls_as_one_over_d():
+    """The change of a clamped filament's shape by its neighbour over a short coupled run,
+    against the same run alone, falls as 1/d over d = 4, 8, 16 (slopes within 10 %)."""
+    p = CLAMPED.replace(perturbation=0.3, tol=0.0, dt=2e-3, lag_tol=0.0)
+    alone = None
+    effect = []
+    for d in (4.0, 8.0, 16.0):
+        group = GroupParams((Body(p, (0, -d / 2, 0)), Body(p.replace(seed=2), (0, d / 2, 0))))
+        ds = GroupSimulation(group, progress=False).run(0.2)
+        if alone is None:
+            off = GroupParams(group.bodies, t_on=1.0)
+            alone = GroupSimulation(off, progress=False).run(0.2).phi.values[-1, 0]
+        effect.append(np.abs(ds.phi.values[-1, 0] - alone).max())
+    slopes = np.diff(np.log(effect)) / np.log(2.0)
+    assert np.all(np.abs(slopes + 1.0) < 0.1), (effect, slopes)
+
+
+@pytest.fixture(scope="module")
+def free_pair():
+    """A free pair side by side at d = 0.6, mirror images of each other, interacting."""
+    group = GroupParams((Body(FREE, (0, -0.3, 0)), Body(FREE, (0, 0.3, 0), mirror=True)))
+    return GroupSimulation(group, progress=False).run(1.0)
+
+
+@pytest.mark.parametrize("kind", ["clamped", "free"])
+def test_mirror_symmetric_pair_stays_mirror_symmetric(kind, free_pair):
+    """Bodies mirrored about y = 0 with mirrored starts stay mirror images to round-off:
+    phi_1 = -phi_0, n_plus_1 = n_minus_0, x_1 = (x_0, -y_0). A clamped pair to 1e-12;
+    a free pair to the round-off of the time step's head tractions, whose A_hh^-1 is
+    applied in float32 (3e-8 relative, docs/model.md §7.3), 1e-6 of max |phi|."""
+    if kind == "free":
+        ds = free_pair
+    else:
+        group = GroupParams((Body(CLAMPED, (0, -0.2, 0)),
+                             Body(CLAMPED, (0, 0.2, 0), mirror=True)))
+        ds = GroupSimulation(group, progress=False).run(1.0)
+    phi = ds.phi.values
+    size = np.abs(phi[:, 0]).max()
+    assert size > 0.05  # the pair moves
+    tol = (1e-12 if kind == "clamped" else 1e-6) * size
+    np.testing.assert_allclose(phi[:, 1], -phi[:, 0], rtol=0, atol=tol)
+    np.testing.assert_allclose(ds.n_plus.values[:, 1], ds.n_minus.values[:, 0], rtol=0,
+                               atol=tol)
+    x = ds.x.values
+    np.testing.assert_allclose(x[:, 1, :, 0], x[:, 0, :, 0], rtol=0, atol=tol)
+    np.testing.assert_allclose(x[:, 1, :, 1], -x[:, 0, :, 1], rtol=0, atol=tol)
+
+
+def test_each_free_body_is_force_and_torque_free(free_pair):
+    """F_f + F_h = 0 and T_f + T_h = 0 for each body at every record (docs/dataset.md),
+    to 1e-10 of the flagellum's own force, with the other's flow on its head."""
+    ds = free_pair
+    w, a = ds.s_weight.values, ds.head_area.values
+    for k in range(2):
+        f_f, f_h = ds.f_flagellum.values[:, k], ds.f_head.values[:, k]
+        force = np.einsum("s,tsc->tc", w, f_f) + np.einsum("e,tec->tc", a[k], f_h)
+        scale = np.abs(np.einsum("s,tsc->tc", w, np.abs(f_f))).max()
+        assert np.abs(force).max() < 1e-10 * scale
+        angle = ds.head_angle.values[:, k]
+        c, s = np.cos(angle), np.sin(angle)
+        arm = ds.head_centroids.values[k]
+        centre = ds.head_center.values[:, k]
+        arms = centre[:, None, :2] + np.stack([c[:, None] * arm[:, 0] - s[:, None] * arm[:, 1],
+                                               s[:, None] * arm[:, 0] + c[:, None] * arm[:, 1]],
+                                              axis=-1)
+        x = ds.x.values[:, k]
+        torque = (np.einsum("s,ts->t", w, x[..., 0] * f_f[..., 1] - x[..., 1] * f_f[..., 0])
+                  + np.einsum("e,te->t", a[k], arms[..., 0] * f_h[..., 1]
+                              - arms[..., 1] * f_h[..., 0]))
+        assert np.abs(torque).max() < 1e-10 * scale
+
+
+def test_group_energy_budget_closes(free_pair):
+    """W_a - W_d = E(end) - E(start) for each body and for the group, as for one swimmer
+    (docs/model.md §8b: to the O(ds^2) gap of the discrete identity, 3 % of W_a)."""
+    ds = free_pair
+    w_a = ds.active_work.values[-1] - ds.active_work.values[0]
+    w_d = ds.dissipated_work.values[-1] - ds.dissipated_work.values[0]
+    energy = ds.bending_energy.values[-1] - ds.bending_energy.values[0]
+    balance = w_a - w_d - energy
+    assert np.all(w_a > 0)
+    assert np.all(np.abs(balance) < 0.03 * w_a), (balance, w_a)
+    assert abs(balance.sum()) < 0.03 * w_a.sum()
+
+
+def test_bodies_that_touch_stop_the_run():
+    """Overlapping bodies at the start are refused, naming them; bodies that come within
+    contact of each other stop the run with an error naming them and the time."""
+    with pytest.raises(ParameterError, match="bodies 0 and 1 touch"):
+        GroupSimulation(GroupParams((Body(CLAMPED), Body(CLAMPED, (0.5, 0.001, 0)))))
+    sim = GroupSimulation(GroupParams((Body(CLAMPED), Body(CLAMPED, (0, 0.2, 0)))),
+                          progress=False)
+    y = sim.stepper.history[-1][0]
+    y[sim.swimmer.state_slices[1]][93 + 1] = 0.005  # body 1 moved next to body 0
+    with pytest.raises(sperm.SimulationError, match=r"t = 0\b.*bodies 0 and 1 touch"):
+        sim._check(contact=True)
+
+
+def test_bad_groups_are_refused():
+    with pytest.raises(ParameterError, match="at least one body"):
+        GroupParams(())
+    with pytest.raises(ParameterError, match="plane z = 0"):
+        Body(FREE, (0, 0, 0.1))
+    with pytest.raises(ParameterError, match="body 1: Nf = 41 differs"):
+        GroupParams((Body(FREE), Body(FREE.replace(Nf=41), (0, 1, 0))))
