@@ -189,6 +189,34 @@ def test_bodies_that_touch_stop_the_run():
         sim._check(contact=True)
 
 
+def test_a_centreline_through_another_head_is_contact():
+    """A clamped filament whose centreline crosses a free body's head (and passes its
+    flagellum at 0.1 L) is refused at the start, naming the head."""
+    with pytest.raises(ParameterError, match="body 1 entered the head of body 0"):
+        GroupSimulation(GroupParams((Body(FREE), Body(CLAMPED, (-0.1, -0.3, 0), np.pi / 2))))
+
+
+def test_a_passive_filament_is_carried_by_its_neighbours_flow():
+    """A straight passive filament (mu_a = 0, no perturbation: alone it stays still) next to
+    a beating one moves with the flow u the other makes: its first displacement dx does
+    positive work against the drag of that flow, int dx . (xi_par u_t t + xi_perp u_n n) ds
+    > 0 (the motion is the drag-weighted projection of u onto what the clamp allows)."""
+    passive = CLAMPED.replace(mu_a=0.0, perturbation=0.0)
+    group = GroupParams((Body(passive, (0, -0.25, 0)), Body(CLAMPED.replace(perturbation=0.3),
+                                                             (0, 0.25, 0))))
+    ds = GroupSimulation(group, progress=False).run(0.02)
+    dx = ds.x.values[1, 0] - ds.x.values[0, 0]  # straight along e_x: t = e_x, n = e_y
+    g = Group(group)
+    y = g.start()
+    sols = [b.instantaneous(y[g.state_slices[k]], np.zeros((31, 3)))
+            for k, b in enumerate(g.bodies)]
+    u = g.cross_flows(sols, [np.zeros((80, 3))] * 2)[0][0]
+    assert np.abs(dx).max() > 1e-6
+    work = ds.s_weight.values @ (passive.xi_par * dx[:, 0] * u[:, 0]
+                                 + passive.xi_perp * dx[:, 1] * u[:, 1])
+    assert work > 0.0, work
+
+
 def test_bad_groups_are_refused():
     with pytest.raises(ParameterError, match="at least one body"):
         GroupParams(())
