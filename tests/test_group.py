@@ -224,3 +224,25 @@ def test_bad_groups_are_refused():
         Body(FREE, (0, 0, 0.1))
     with pytest.raises(ParameterError, match="body 1: Nf = 41 differs"):
         GroupParams((Body(FREE), Body(FREE.replace(Nf=41), (0, 1, 0))))
+
+
+def test_run_file_of_a_pair_resumes_exactly(tmp_path):
+    """A pair's run file (a ``body`` axis, per-body attributes) stopped at t = 0.2 and
+    resumed from its checkpoint equals the uninterrupted run bit for bit; its
+    parameters read back equal the group's."""
+    from sperm.io.checkpoint import read_checkpoint
+
+    group = GroupParams((Body(FREE, (0, -0.3, 0)), Body(FREE.replace(seed=2), (0, 0.3, 0), 0.2)),
+                        t_on=0.1)
+    whole, part = tmp_path / "whole.nc", tmp_path / "part.nc"
+    GroupSimulation(group, output=whole, progress=False, flush_every=5).run(0.5)
+    GroupSimulation(group, output=part, progress=False, flush_every=5).run(0.2)
+    params, checkpoint = read_checkpoint(part)
+    assert params == group
+    GroupSimulation.from_checkpoint(params, checkpoint, output=part, resume=True,
+                                    progress=False, flush_every=5).run(0.5)
+    with sperm.open_run(whole) as a, sperm.open_run(part) as b:
+        assert a.phi.dims == ("time", "body", "s") and a.head_area.dims == ("body", "element")
+        assert list(a.attrs["base"]) == ["free", "free"]
+        for name in a.variables:
+            np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable
 
+import numpy as np
 import xarray as xr
 
 from flowviz.runfile.contract import RunFileError, check_run
@@ -96,6 +97,6 @@ def _check(ds: xr.Dataset, need: tuple[str, ...], attrs: tuple[str, ...], name: 
     for a in ("Sp", "xi_perp"):
         if a not in attrs:
             continue
-        value = float(ds.attrs[a])
-        if not value > 0:
-            raise RunFileError(f"{name}: attribute {a} = {value!r} must be > 0")
+        value = np.asarray(ds.attrs[a], dtype=np.float64)  # one per body in a run of several
+        if not np.all(value > 0):
+            raise RunFileError(f"{name}: attribute {a} = {ds.attrs[a]!r} must be > 0")

@@ -26,7 +26,7 @@ from sperm.io.reader import check_file_format, open_nc
 from sperm.params import Params
 
 __all__ = ["CHECKPOINT_GROUP", "check_checkpoint", "checkpoint_layout", "checkpoint_variables",
-           "read_checkpoint", "write_checkpoint", "write_checkpoint_h5"]
+           "read_checkpoint", "stored_params", "write_checkpoint", "write_checkpoint_h5"]
 
 #: netCDF group holding the checkpoint of the last record (xarray ignores groups)
 CHECKPOINT_GROUP = "checkpoint"
@@ -126,6 +126,15 @@ def write_checkpoint_h5(group, variables: dict[str, Any], layout: str) -> None:
     set_text_attribute(group.id, "layout", layout)
 
 
+def stored_params(attrs):
+    """Params.from_attrs of a run file's attributes, or the GroupParams of several bodies."""
+    if "n_bodies" in attrs:
+        from sperm.group import GroupParams
+
+        return GroupParams.from_attrs(attrs)
+    return Params.from_attrs(attrs)
+
+
 def read_checkpoint(path: str | os.PathLike) -> tuple[Params, dict[str, Any]]:
     """(Params, checkpoint) of the last record of a run file, to continue it exactly.
 
@@ -137,7 +146,7 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[Params, dict[str, Any]]:
         raise FileNotFoundError(f"no run file {path}")
     with open_nc(path) as nc:
         check_file_format(nc, path)
-        params = Params.from_attrs(nc.__dict__)
+        params = stored_params(nc.__dict__)
         group = nc.groups.get(CHECKPOINT_GROUP)
         if group is None or "layout" not in group.ncattrs():
             raise RunFileError(f"{path} holds no checkpoint: no record has been flushed to it")

@@ -23,12 +23,14 @@ import numpy as np
 from flowviz.runfile import checks
 from flowviz.runfile.contract import (
     AXES,
+    BODY_DIM,
     COORDINATES,
     FORMAT_ATTR,
     FORMAT_VERSION,
     STATIC,
     TIME_SERIES,
     VARIABLES,
+    dims_of,
     run_attrs,
     write_labels,
 )
@@ -88,7 +90,9 @@ class RunWriter:
                  overwrite: bool = False, *, resume: bool = False,
                  chunk_records: int | None = None,
                  attrs: Mapping[str, Any] | None = None) -> None:
-        if not isinstance(params, Params):
+        #: a run of several bodies (sperm.group.GroupParams): a ``body`` axis (docs/dataset.md)
+        self.bodies = hasattr(params, "n_bodies")
+        if not (isinstance(params, Params) or self.bodies):
             raise TypeError(f"params must be a sperm.Params, got {type(params).__name__}")
         if chunk_records is not None:
             chunk_records = checks.integer("chunk_records", chunk_records, 1)
@@ -97,11 +101,13 @@ class RunWriter:
         self._static = _check_static(static, params)
         self._sizes = {
             "s": params.Nf,
-            "element": self._static["head_area"].shape[0],
-            "vertex": self._static["head_vertices"].shape[0],
+            "element": self._static["head_area"].shape[-1],
+            "vertex": self._static["head_vertices"].shape[-2],
             "corner": 3,
             "xyz": 3,
         }
+        if self.bodies:
+            self._sizes[BODY_DIM] = params.n_bodies
         self._shadow, self._link, self._creating = side_paths(self.path)
         self._pending: list[tuple[float, dict[str, np.ndarray]]] = []
         self._behind: list[tuple[float, dict[str, np.ndarray]]] = []
@@ -167,7 +173,7 @@ class RunWriter:
             raise FileNotFoundError(f"cannot resume {self.path}: no such file")
         with open_nc(self.path) as nc:
             check_file_format(nc, self.path)
-            stored = Params.from_attrs(nc.__dict__)
+            stored = ck.stored_params(nc.__dict__)
             if stored != self.params:
                 raise ValueError(f"cannot resume {self.path} with other parameters: "
                                  f"{', '.join(param_changes(stored, self.params))} differ "
@@ -202,6 +208,8 @@ class RunWriter:
         from sperm import __version__
 
         p = self.params
+        first = p.bodies[0].params if self.bodies else p
+        what = f"{p.n_bodies} bodies, " if self.bodies else ""
         nc.createDimension("time", None)
         for dim, size in self._sizes.items():
             # netCDF has no fixed dimension of length 0 (a run without a head): unlimited
@@ -209,7 +217,8 @@ class RunWriter:
         nc.setncatts({
             **run_attrs(
                 p.to_attrs(), head_rule=CURVED_HEAD_RULE,
-                title=f"sperm swimmer run, Sp = {p.Sp:g}, mu_a = {p.mu_a:g}, base {p.base}",
+                title=f"sperm swimmer run, {what}Sp = {first.Sp:g}, mu_a = {first.mu_a:g}, "
+                      f"base {first.base}",
                 history=history_line("created"),
                 source="sperm (chemomechanical sperm swimmer, Li et al.)",
                 sperm_version=__version__, git_commit=git_commit(), date_created=now()),
@@ -223,13 +232,17 @@ class RunWriter:
             var.setncatts(v.attrs)
             if v.name == "s":
                 var[:] = self._static["s"]
+        if self.bodies:
+            var = nc.createVariable(BODY_DIM, "i4", (BODY_DIM,))
+            var.setncatts({"long_name": "index of the body"})
+            var[:] = np.arange(p.n_bodies, dtype=np.int32)
         for v in STATIC:
             self._write_static(nc, v.name)
 
     def _write_static(self, nc, name: str) -> None:
         """Create the static variable ``name`` in the netCDF4 file ``nc`` and write it."""
         v = VARIABLES[name]
-        var = nc.createVariable(v.name, v.dtype, v.dims)
+        var = nc.createVariable(v.name, v.dtype, dims_of(v, self.bodies))
         var.setncatts(v.attrs)
         value = self._static[v.name]
         if value.size:
@@ -245,7 +258,7 @@ class RunWriter:
         if not math.isfinite(time) or (last is not None and time <= last):
             raise ValueError(f"record time {time!r} must be finite and after the last "
                              f"record's time {last!r}")
-        self._pending.append((time, _check_record(record, self._sizes)))
+        self._pending.append((time, _check_record(record, self._sizes, self.bodies)))
         self._checkpoint = ck.check_checkpoint(checkpoint)
 
     @property
@@ -372,8 +385,9 @@ class RunWriter:
                         self._write_static(nc, name)
             for v in TIME_SERIES:
                 if v.name not in nc.variables:
-                    chunks = (self._chunk, *(max(self._sizes[d], 1) for d in v.dims[1:]))
-                    var = nc.createVariable(v.name, v.dtype, v.dims, zlib=True, shuffle=True,
+                    dims = dims_of(v, self.bodies)
+                    chunks = (self._chunk, *(max(self._sizes[d], 1) for d in dims[1:]))
+                    var = nc.createVariable(v.name, v.dtype, dims, zlib=True, shuffle=True,
                                             complevel=hdf5.COMPLEVEL, chunksizes=chunks)
                     var.setncatts(v.attrs)
             nc["time"][start:start + len(times)] = times
@@ -404,25 +418,30 @@ class RunWriter:
 
 
 
-def _check_static(static: Mapping[str, Any], params: Params) -> dict[str, np.ndarray]:
+def _check_static(static: Mapping[str, Any], params) -> dict[str, np.ndarray]:
     missing = [n for n in STATIC_NAMES if n not in static]
     if missing:
         raise ValueError(f"static variables missing: {', '.join(missing)}")
     out = {n: np.asarray(static[n], dtype=np.int32 if n == "head_triangles" else np.float64)
            for n in STATIC_NAMES}
     nf = params.Nf
-    ne = out["head_area"].shape[0] if out["head_area"].ndim == 1 else -1
-    nv = out["head_vertices"].shape[0] if out["head_vertices"].ndim == 2 else -1
-    expected = {"s": (nf,), "s_weight": (nf,), "head_vertices": (nv, 3),
-                "head_triangles": (ne, 3), "head_area": (ne,), "head_centroids": (ne, 3)}
+    bodies = (params.n_bodies,) if hasattr(params, "n_bodies") else ()
+    ne = out["head_triangles"].shape[0] if out["head_triangles"].ndim == 2 else -1
+    vertices = out["head_vertices"]
+    nv = vertices.shape[-2] if vertices.ndim == 2 + len(bodies) else -1
+    expected = {"s": (nf,), "s_weight": (nf,), "head_vertices": (*bodies, nv, 3),
+                "head_triangles": (ne, 3), "head_area": (*bodies, ne),
+                "head_centroids": (*bodies, ne, 3)}
     for name, shape in expected.items():
         if out[name].shape != shape or -1 in shape:
+            dims = dims_of(VARIABLES[name], bool(bodies)) if name in VARIABLES else ("s",)
             raise ValueError(f"static variable {name} has shape {out[name].shape}, expected "
-                             f"{VARIABLES[name].dims if name in VARIABLES else ('s',)} = {shape}")
+                             f"{dims} = {shape}")
     return out
 
 
-def _check_record(record: Mapping[str, Any], sizes: dict[str, int]) -> dict[str, np.ndarray]:
+def _check_record(record: Mapping[str, Any], sizes: dict[str, int],
+                  bodies: bool = False) -> dict[str, np.ndarray]:
     names = {v.name for v in TIME_SERIES}
     missing = sorted(names - set(record))
     extra = sorted(set(record) - names)
@@ -432,10 +451,10 @@ def _check_record(record: Mapping[str, Any], sizes: dict[str, int]) -> dict[str,
     out = {}
     for v in TIME_SERIES:
         value = np.array(record[v.name], dtype=np.float64)
-        shape = tuple(sizes[d] for d in v.dims[1:])
+        dims = dims_of(v, bodies)
+        shape = tuple(sizes[d] for d in dims[1:])
         if value.shape != shape:
             raise ValueError(f"record variable {v.name} has shape {value.shape}, expected "
-                             f"{v.dims[1:]} = {shape}")
+                             f"{dims[1:]} = {shape}")
         out[v.name] = value
     return out
-
