@@ -1,5 +1,7 @@
 """Several bodies in one fluid (sperm.group, sperm.group_run; issue 27)."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -242,7 +244,36 @@ def test_run_file_of_a_pair_resumes_exactly(tmp_path):
     GroupSimulation.from_checkpoint(params, checkpoint, output=part, resume=True,
                                     progress=False, flush_every=5).run(0.5)
     with sperm.open_run(whole) as a, sperm.open_run(part) as b:
-        assert a.phi.dims == ("time", "body", "s") and a.head_area.dims == ("body", "element")
+        assert a.phi.dims == ("time", "body", "s")
+        assert a.head_area.dims == ("body", "element")
         assert list(a.attrs["base"]) == ["free", "free"]
         for name in a.variables:
             np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+
+
+def test_cli_pair_and_config(tmp_path, capsys):
+    """sperm run --pair D and --config: a pair's file; bad input (no body, an unknown key,
+    a body outside the plane, overlapping bodies) exits non-zero naming it, no file."""
+    from sperm.cli import main
+
+    common = ["--Sp", "5.9049", "--mu-a", "11000", "--base", "clamped", "--nf", "31",
+              "--nh", "80", "--t-end", "0.04", "--no-progress"]
+    out = tmp_path / "pair.nc"
+    assert main(["run", *common, "--pair", "0.4", "--mirror", "--t-on", "0.02",
+                 "-o", str(out)]) == 0
+    with sperm.open_run(out) as ds:
+        assert ds.sizes["body"] == 2
+        assert ds.attrs["t_on"] == 0.02
+        np.testing.assert_array_equal(ds.attrs["body_origin"], [0, -0.2, 0, 0, 0.2, 0])
+        assert list(ds.attrs["body_mirror"]) == [0, 1]
+    config = tmp_path / "pair.toml"
+    for text, message in (
+            ("t_on = 1.0\n", "no \\[\\[body\\]\\]"),
+            ("[[body]]\nspeed = 1\n", "body 0: unknown key\\(s\\) \\['speed'\\]"),
+            ("[[body]]\norigin = [0, 0, 0.5]\n", "body 0.*plane z = 0"),
+            ("[[body]]\n[[body]]\norigin = [0.5, 0.001]\n", "bodies 0 and 1 touch")):
+        config.write_text(text)
+        bad = tmp_path / "bad.nc"
+        assert main(["run", *common, "--config", str(config), "-o", str(bad)]) != 0
+        assert re.search(message, capsys.readouterr().err), message
+        assert not bad.exists()

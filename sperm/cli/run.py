@@ -104,7 +104,8 @@ def interruptible():
 
 def add_param_options(parser: argparse.ArgumentParser) -> None:
     """The options of the sperm.Params fields other than Sp and mu_a."""
-    parser.add_argument("--config", help="TOML file with a [params] table (Params.from_toml)")
+    parser.add_argument("--config", help="TOML file with a [params] table (Params.from_toml), "
+                        "or with [[body]] tables for several bodies (sperm.config)")
     parser.add_argument("--head-semi-axes", dest="head_semi_axes", metavar="A1,A2,A3",
                         help="semi-axes of the prolate head (units of L), a1 >= a2 = a3")
     defaults = {f.name: f.default for f in dataclasses.fields(Params)}
@@ -127,9 +128,10 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
 def params_fields(args: argparse.Namespace) -> dict[str, Any]:
     """The Params fields given by ``--config`` and the options (options win)."""
     from sperm.cli._args import parse_list
+    from sperm.config import is_group_config
 
     fields: dict[str, Any] = {}
-    if args.config is not None:
+    if args.config is not None and not is_group_config(args.config):
         fields.update(Params.from_toml(Path(args.config)).to_dict())
     for flag, field, _ in PARAM_OPTIONS:
         value = getattr(args, field, None)
@@ -233,9 +235,49 @@ def add_parser(subparsers) -> None:
                    help="start from the record at TIME (default: the last) of a run file, "
                    "whose parameters are then the defaults (in place of those shown below); "
                    "the clock continues from TIME")
+    several = p.add_argument_group(
+        "several bodies in one fluid (docs/model.md §16): --config with [[body]] tables "
+        "(sperm.config), or --pair; the parameter options are every body's")
+    several.add_argument("--pair", default=None, metavar="D",
+                         help="two bodies side by side, bases at y = -D/2 and +D/2, D > 0")
+    several.add_argument("--mirror", action="store_true",
+                         help="with --pair: the second body the mirror image of the first "
+                         "(an antiphase start)")
+    several.add_argument("--t-on", dest="t_on", default=None,
+                         help="with --pair or --config: the interactions start at T_ON >= 0 "
+                         "(each body beats alone before; default 0, or the file's)")
     add_param_options(p)
     add_run_options(p)
     p.set_defaults(func=run)
+
+
+def group_of(args: argparse.Namespace, fields: dict[str, Any]):
+    """The GroupParams of --config or --pair (with --mirror, --t-on), or None for one body."""
+    from sperm.config import group_from_config, is_group_config, pair
+
+    config = args.config if args.config is not None and is_group_config(args.config) else None
+    if config is not None and args.pair is not None:
+        raise ValueError("give --config with [[body]] tables or --pair, not both")
+    if config is None and args.pair is None:
+        for flag, given in (("--mirror", args.mirror), ("--t-on", args.t_on is not None)):
+            if given:
+                raise ValueError(f"{flag} needs --pair or --config")
+        return None
+    if args.origin is not None:
+        raise ValueError("--from starts one body; a body of --config starts from a record "
+                         "with its own from = FILE, time = TIME")
+    t_on = None if args.t_on is None else parse_float(args.t_on, "--t-on")
+    if args.pair is not None:
+        return pair(Params.from_dict(fields), parse_float(args.pair, "--pair"),
+                    mirror=args.mirror, t_on=0.0 if t_on is None else t_on)
+    if args.mirror:
+        raise ValueError("--mirror is for --pair; in --config give mirror = true to a body")
+    group = group_from_config(config, fields)
+    if t_on is not None:
+        from sperm.group import GroupParams
+
+        group = GroupParams(group.bodies, t_on, group.contact)
+    return group
 
 
 def run(args: argparse.Namespace) -> int:
@@ -260,7 +302,8 @@ def run(args: argparse.Namespace) -> int:
     for flag, field in (("--Sp", "Sp"), ("--mu-a", "mu_a")):
         if getattr(args, field) is not None:
             fields[field] = parse_float(getattr(args, field), flag)
-    params = Params.from_dict(fields)
+    group = group_of(args, fields)
+    params = Params.from_dict(fields) if group is None else group
     t_end = t_end_of(args)
     start = 0.0 if state is None else state.time
     if t_end <= start:
@@ -273,10 +316,18 @@ def run(args: argparse.Namespace) -> int:
     if state is not None and path.resolve() == state.path.resolve():
         raise ValueError(f"-o {path} is the --from file; continue a run in place with "
                          f"sperm resume, or write elsewhere")
-    check_disk_space(path, params, t_end - start)
-    from sperm.simulation import Simulation
-
     kw = {} if every is None else {"flush_every": every}
-    sim = Simulation(params, output=path, overwrite=args.overwrite, progress=args.progress,
-                     initial=state, **kw)
+    if group is None:
+        check_disk_space(path, params, t_end - start)
+        from sperm.simulation import Simulation
+
+        sim = Simulation(params, output=path, overwrite=args.overwrite, progress=args.progress,
+                         initial=state, **kw)
+    else:
+        for body in group.bodies:
+            check_disk_space(path, body.params, t_end - start)
+        from sperm.group_run import GroupSimulation
+
+        sim = GroupSimulation(group, output=path, overwrite=args.overwrite,
+                              progress=args.progress, **kw)
     return run_guarded("run", path, t_end, lambda stop: sim.run(t_end, stop).close())
