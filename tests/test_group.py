@@ -277,3 +277,61 @@ def test_cli_pair_and_config(tmp_path, capsys):
         assert main(["run", *common, "--config", str(config), "-o", str(bad)]) != 0
         assert re.search(message, capsys.readouterr().err), message
         assert not bad.exists()
+
+
+@pytest.fixture(scope="module")
+def prl_pair():
+    """The 2019 PRL's protocol (docs/notes/2026-12-24-prl-synchronisation.md §4): two clamped
+    filaments at Sp_2019 = 11, mu_a = 11000, zeta 0.3, D 0, epsilon 0.004, Nf = 41, bases
+    0.4 L apart; each from the limit cycle of one filament alone (30 tau0), the second
+    the mirror image of the state 0.04 T earlier (delta(0) = -0.925 pi, near antiphase);
+    interactions on after 2 T alone, then 60 T coupled. (delta(t), t/T) from t_on."""
+    from sperm.analysis.sync import hilbert_phase, phase_difference
+
+    p = sperm.Params(Sp=5.9049, mu_a=11000, base="clamped", zeta=0.3, D=0, epsilon=0.004,
+                     Nf=41, Nh=80)
+    alone = sperm.simulate(p, 30.0, progress=False)
+    t, beta = alone.time.values, alone.phi.values[:, 20]
+    late = t > 15.0
+    b = beta[late] - beta[late].mean()
+    period = np.diff(t[late][1:][(b[:-1] < 0) & (b[1:] >= 0)]).mean()
+
+    def state(time):
+        return {k: alone[k].sel(time=time, method="nearest").values
+                for k in ("phi", "n_plus", "n_minus")}
+
+    group = GroupParams((Body(p, (0, -0.2, 0), initial=state(t[-1])),
+                         Body(p, (0, 0.2, 0), mirror=True, initial=state(t[-1] - 0.04 * period))),
+                        t_on=2 * period)
+    ds = GroupSimulation(group, progress=False).run(62 * period)
+    tt = ds.time.values
+    phases = [hilbert_phase(ds.phi.values[:, k, 20], tt) for k in range(2)]
+    common = np.intersect1d(phases[0].t, phases[1].t)
+    psi = [ph.psi[np.searchsorted(ph.t, common)] for ph in phases]
+    on = common >= 2 * period
+    return phase_difference(*psi)[1][on], (common[on] - 2 * period) / period
+
+
+def test_prl_pair_goes_towards_in_phase(prl_pair):
+    """Started near antiphase, the coupled pair moves towards in phase (the PRL's Figs. 1(e),
+    3(a)): |delta| falls monotonically over every 10 T, and the Adler fit has eps < 0 (the
+    in-phase state stable) with |alpha| < |eps|."""
+    from sperm.analysis.sync import fit_adler
+
+    delta, t = prl_pair
+    means = [np.abs(delta[(t >= a) & (t < a + 10)]).mean() for a in range(0, 60, 10)]
+    assert np.all(np.diff(means) < 0), means
+    fit = fit_adler(delta, t)
+    assert fit.eps < 0
+    assert abs(fit.alpha) < abs(fit.eps)
+
+
+@pytest.mark.xfail(strict=False, raises=AssertionError,
+                   reason="measured |delta| = 0.70 pi at 40 T (the PRL: 0.10 pi at 36 T): the "
+                   "package's pair locks about 4x more slowly at d = 0.4 L, Adler eps T = "
+                   "-0.026 against the PRL's -0.105")
+def test_prl_pair_locks_within_several_periods(prl_pair):
+    """The PRL's Fig. 3(a): from delta = 0.92 pi, |delta| < 0.1 pi by t = 40 T after the
+    interactions switch on."""
+    delta, t = prl_pair
+    assert np.abs(delta[t >= 40]).max() < 0.1 * np.pi
