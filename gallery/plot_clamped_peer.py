@@ -21,11 +21,12 @@ parameter explicit; tests/test_stored_data.py reruns one point of it):
 
     sperm sweep --Sp 4.8313,5.9049 \\
         --mu-a 3000,4000,5000,6000,7000,8000,9000,10000,11000,12000,13000,14000 \\
-        --t-end 40 --tau0 0.05 --out sweep --mu 100 --zeta 0.3 --eta 0.14 --fbar 2 \\
-        --D 0 --epsilon 0.004 --nf 61 --nh 320 --dt 0.0025 --tol 0.0004 \\
-        --lag-interval 0.01 --lag-tol 0.2 --save-every 8 --seed 0 --perturbation 0.001 \\
-        --mu-a-rate 0 --mu-a-t0 0 --base clamped --hydrodynamics nonlocal --scheme sbdf3 \\
-        --disturbance-rule strang3 --head-semi-axes 0.1,0.05,0.05 --workers 1
+        --t-end 40 --tau0 0.05 --out clamped/ --mu 100 --zeta 0.3 --eta 0.14 --fbar 2 \\
+        --D 0 --Lambda 0 --epsilon 0.004 --nf 61 --nh 320 --dt 0.0025 --tol 0.0004 \\
+        --lag-interval 0.01 --lag-tol 0.2 --save-every 8 --seed 0 --noise-seed 0 \\
+        --perturbation 0.001 --mu-a-rate 0 --mu-a-t0 0 --base clamped \\
+        --hydrodynamics nonlocal --scheme sbdf3 --disturbance-rule strang3 \\
+        --head-semi-axes 0.1,0.05,0.05 --workers 1
 
 (24 runs, about 3 min on one core; --workers does not change the result). Without
 that file, and with --tiny, the script runs a coarse sweep itself into

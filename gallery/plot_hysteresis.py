@@ -13,12 +13,13 @@ direction. Where the two branches part, the two beats coexist (bistability).
 The loop drawn is the one kept in the repository, gallery/data/loop_Sp4.nc, made by
 
     sperm hysteresis --Sp 4 \
-        --mu-a 4000,5000,6000,7000,8000,9000,10000,11000,12000,13000,14000 \
-        --beats 4 --transient 8 --max-time 40 --tau0 0.04 --out loop4/ --mu 100 \
-        --zeta 0.4 --eta 0.14 --fbar 2 --D 0.00333 --epsilon 0.005 --nf 61 --nh 80 \
+        --mu-a 4000,5000,6000,7000,8000,9000,10000,11000,12000,13000,14000 --beats 4 \
+        --transient 8 --max-time 40 --tau0 0.04 --out loop4/ --mu 100 --zeta 0.4 \
+        --eta 0.14 --fbar 2 --D 0.00333 --Lambda 0 --epsilon 0.005 --nf 61 --nh 80 \
         --dt 0.0025 --tol 0.0004 --lag-interval 0.01 --lag-tol 0.2 --save-every 8 \
-        --seed 0 --perturbation 0.001 --base free --hydrodynamics nonlocal \
-        --scheme sbdf3 --disturbance-rule strang3 --head-semi-axes 0.1,0.05,0.05
+        --seed 0 --noise-seed 0 --perturbation 0.001 --base free \
+        --hydrodynamics nonlocal --scheme sbdf3 --disturbance-rule strang3 \
+        --head-semi-axes 0.1,0.05,0.05
 
 (its attribute ``command``; 21 points, about 1.5 min on one core); with the
 article's loop read off its Fig. 5 (gallery/data/published_fig5.csv) in grey.

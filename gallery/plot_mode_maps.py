@@ -15,12 +15,11 @@ not beat; a cross where the run stopped (the flagellum entered the head).
 The sweep drawn is the one kept in the repository, gallery/data/sweep_rest.nc,
 the summary that
 
-    sperm sweep --Sp 2,4,6,8,10,12 \\
-        --mu-a 2000,4000,6000,8000,10000,12000,14000 --t-end 32 --tau0 0.04 \\
-        --out sweep/ --mu 100 --zeta 0.4 --eta 0.14 --fbar 2 --D 0.00333 \\
-        --epsilon 0.005 --nf 61 --nh 80 --dt 0.0025 --tol 0.0004 \\
-        --lag-interval 0.01 --lag-tol 0.2 --save-every 8 --seed 0 \\
-        --perturbation 0.001 --mu-a-rate 0 --mu-a-t0 0 --base free \\
+    sperm sweep --Sp 2,4,6,8,10,12 --mu-a 2000,4000,6000,8000,10000,12000,14000 \\
+        --t-end 32 --tau0 0.04 --out sweep/ --mu 100 --zeta 0.4 --eta 0.14 --fbar 2 \\
+        --D 0.00333 --Lambda 0 --epsilon 0.005 --nf 61 --nh 80 --dt 0.0025 \\
+        --tol 0.0004 --lag-interval 0.01 --lag-tol 0.2 --save-every 8 --seed 0 \\
+        --noise-seed 0 --perturbation 0.001 --mu-a-rate 0 --mu-a-t0 0 --base free \\
         --hydrodynamics nonlocal --scheme sbdf3 --disturbance-rule strang3 \\
         --head-semi-axes 0.1,0.05,0.05
 

@@ -94,7 +94,9 @@ def test_every_stored_file_records_a_complete_command(name):
     ds = xr.load_dataset(DATA / name)
     words, args = parse_command(ds.attrs["command"])
     assert words[1] in ("sweep", "hysteresis")
-    assert explicit_flags(words) == set(), ds.attrs["command"]
+    # a loop walks mu_a itself, point by point at constant activity: no ramp options
+    ramp = {"--mu-a-rate", "--mu-a-t0"} if words[1] == "hysteresis" else set()
+    assert explicit_flags(words) - ramp == set(), ds.attrs["command"]
     given = Params.from_dict({**params_fields(args), "Sp": 1.0, "mu_a": 1.0}).to_dict()
     for key, value in given.items():
         if key not in ("Sp", "mu_a"):
