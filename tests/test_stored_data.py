@@ -99,7 +99,7 @@ def test_every_stored_file_records_a_complete_command(name):
     assert explicit_flags(words) - ramp == set(), ds.attrs["command"]
     given = Params.from_dict({**params_fields(args), "Sp": 1.0, "mu_a": 1.0}).to_dict()
     for key, value in given.items():
-        if key not in ("Sp", "mu_a"):
+        if key not in ("Sp", "mu_a") and f"--{key.replace('_', '-')}" not in ramp:
             np.testing.assert_array_equal(ds.attrs[key], value, err_msg=f"{name}: {key}")
 
 
