@@ -38,7 +38,7 @@ from flowviz.grids import (
     movie_grid,
     swimmer_geometry,
 )
-from flowviz.plot import fill_hidden
+from flowviz.map_geometry import fill_hidden
 from flowviz.runfile import checks
 from flowviz.runfile.reader import open_run
 
@@ -254,7 +254,7 @@ def render_movie(ds, path, *, quantity: str = "vorticity", fps: float = 30, fram
             for k, (t, values) in zip(indices, frames, strict=True):
                 scalar = frame_scalar(values, quantity, plane)
                 # inside the head: the harmonic continuation of the field, under the head's
-                # surface (flowviz.plot.fill_hidden), not NaN cells around it
+                # surface (flowviz.map_geometry.fill_hidden), not NaN cells around it
                 grid_values = scalar.reshape(shape)
                 canvas["value"] = fill_hidden(grid_values, np.isfinite(grid_values)).ravel()
                 x, verts, tri = swimmer_geometry(ds, int(k), comoving)

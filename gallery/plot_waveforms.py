@@ -22,7 +22,7 @@ import numpy as np
 from _common import setup
 
 from flowviz.grids import comoving_frame, swimmer_geometry
-from flowviz.plot import draw_swimmer
+from flowviz.map_geometry import draw_swimmer
 from sperm.analysis import analyze_run
 
 run = setup(__doc__)

@@ -11,13 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from sperm.group import Group, GroupParams
-from sperm.simulation import (
-    DISTURBANCE_MAXITER,
-    DISTURBANCE_TOL,
-    Simulation,
-    _state_summary,
-    initial_disturbance,
-)
+from sperm.initial import DISTURBANCE_MAXITER, DISTURBANCE_TOL, initial_disturbance
+from sperm.simulation import Simulation, _state_summary
 
 __all__ = ["GroupSimulation", "simulate_group"]
 

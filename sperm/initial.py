@@ -1,4 +1,5 @@
-"""The start of a run: the seeded initial state y(0) (docs/model.md section 8.4).
+"""The start of a run: the seeded initial state y(0) (docs/model.md section 8.4) and
+its self-consistent disturbance velocity u^d(0) (§8.3).
 
 A straight flagellum along +e_x, slightly bent, with slightly perturbed motors; the
 tip value of phi is projected so that the discrete phi_s(1) is zero (docs §7.1).
@@ -6,6 +7,7 @@ tip value of phi is projected so that the discrete phi_s(1) is zero (docs §7.1)
 
 from __future__ import annotations
 
+import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,10 +17,14 @@ from sperm.params import Params
 if TYPE_CHECKING:
     from sperm.swimmer import Swimmer
 
-__all__ = ["N_MODES", "initial_state", "project_tip"]
+__all__ = ["DISTURBANCE_MAXITER", "DISTURBANCE_TOL", "N_MODES", "initial_disturbance",
+           "initial_state", "project_tip"]
 
 #: initial-perturbation modes cos(k pi s), k = 1..N_MODES
 N_MODES = 4
+#: the disturbance iteration at t = 0 stops at this relative change
+DISTURBANCE_TOL = 1e-12
+DISTURBANCE_MAXITER = 500
 
 
 def initial_state(params: Params, swimmer: Swimmer) -> np.ndarray:
@@ -52,3 +58,34 @@ def project_tip(phi: np.ndarray) -> np.ndarray:
     phi = np.array(phi, dtype=np.float64)
     phi[-1] = (4.0 * phi[-2] - phi[-3]) / 3.0
     return phi
+
+
+def initial_disturbance(sw: Swimmer, y0: np.ndarray) -> np.ndarray:
+    """Self-consistent u^d(0) = K[f_f] + H[f_h] of the initial state (docs §8.3).
+
+    Fixed-point iteration of the lagged loop (gain below 1 in modulus), so that
+    the first steps carry no O(1) error in u^d (which would cost an order). If it
+    does not converge (a loop gain >= 1, which the lagged scheme could not step
+    either), the start falls back to the paper's u^d(0) = 0 with a
+    RuntimeWarning: the run starts, and the blow-up guard reports a diverging loop.
+    """
+    u = np.zeros((sw.nf, 3))
+    if not sw.nonlocal_:
+        return u
+    phi, n_plus, n_minus, x0 = sw.unpack(y0)
+    system = sw.system(phi, n_plus, n_minus, x0)
+    for _ in range(DISTURBANCE_MAXITER):
+        sol = sw.solve_system(system, u, system.phi)
+        new = sw.disturbance(sol, sw.head_traction(sol))
+        change = np.abs(new - u).max()
+        u = new
+        if change <= DISTURBANCE_TOL * max(np.abs(u).max(), 1e-300):
+            return sw.lag_of(sol, u)
+    warnings.warn(
+        f"the disturbance velocity at t = 0 did not converge in {DISTURBANCE_MAXITER} "
+        f"iterations (last change {change:.3g}) at Nf = {sw.params.Nf}, "
+        f"Nh = {sw.params.Nh}; starting with u^d(0) = 0 (the paper's start)",
+        RuntimeWarning,
+        stacklevel=4,
+    )
+    return sw.lag_of(sol, np.zeros((sw.nf, 3)))

@@ -7,15 +7,14 @@ every save_every * dt of time (record 0 is the initial state; steps land on
 the save times, fixed or adaptive, docs/model.md §8.6), flushes every
 ``flush_every`` records and whenever the loop ends (also by Ctrl-C or an
 error), and stops with SimulationError when the state stops being finite or
-physical, keeping what was saved.
+physical, keeping what was saved. Its checkpoint (what continues it exactly) is
+taken and restored by sperm.checkpointing, its start u^d(0) is sperm.initial's.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import sys
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,15 @@ import numpy as np
 from numba import njit
 
 from flowviz.runfile import checks
-from sperm.initial import initial_state, project_tip
+from sperm.checkpointing import (
+    checkpoint_of,
+    noise_generator,
+    restore_history,
+    restore_lag_next,
+    restore_lag_points,
+    restore_noise,
+)
+from sperm.initial import initial_disturbance, initial_state, project_tip
 from sperm.io.continuation import RunState
 from sperm.io.memory import records_dataset
 from sperm.params import D_DEFAULT, Params
@@ -31,24 +38,18 @@ from sperm.record import record_state
 from sperm.steppers import Stepper, StepSizeError, get_scheme
 from sperm.swimmer import Swimmer
 
-__all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "initial_disturbance", "simulate"]
+__all__ = ["FLUSH_EVERY", "Simulation", "SimulationError", "simulate"]
 
 #: records between flushes of the run file by default
 FLUSH_EVERY = 50
 #: whether the multirate lag (lag_interval > 0) carries the border rows' sums P_k with
 #: u^d (docs/model.md §8.7); False evaluates them at every step, as lag_interval = 0 does
 BORDER_LAG = True
-#: the disturbance iteration at t = 0 stops at this relative change
-DISTURBANCE_TOL = 1e-12
-DISTURBANCE_MAXITER = 500
 #: bound fractions outside [-BOUND, 1 + BOUND] mean the run has blown up
 BOUND = 0.5
 #: the flagellum's contact with the head is checked every CONTACT_EVERY steps (and
 #: when a step fails): a node moves by about CONTACT_EVERY dt |v| < 0.01 L in between
 CONTACT_EVERY = 10
-#: the spawn key of the motors' noise stream (docs/model.md §8.8): SeedSequence(noise_seed,
-#: spawn_key=(NOISE_STREAM,)) is independent of the initial perturbation's default_rng(seed)
-NOISE_STREAM = 1
 
 
 @njit(cache=True)
@@ -63,37 +64,6 @@ def _state_summary(y, lag, lo, hi):
             return False, 0.0, 0.0
     n = y[lo:hi]
     return True, n.min(), n.max()
-
-
-def initial_disturbance(sw: Swimmer, y0: np.ndarray) -> np.ndarray:
-    """Self-consistent u^d(0) = K[f_f] + H[f_h] of the initial state (docs §8.3).
-
-    Fixed-point iteration of the lagged loop (gain below 1 in modulus), so that
-    the first steps carry no O(1) error in u^d (which would cost an order). If it
-    does not converge (a loop gain >= 1, which the lagged scheme could not step
-    either), the start falls back to the paper's u^d(0) = 0 with a
-    RuntimeWarning: the run starts, and the blow-up guard reports a diverging loop.
-    """
-    u = np.zeros((sw.nf, 3))
-    if not sw.nonlocal_:
-        return u
-    phi, n_plus, n_minus, x0 = sw.unpack(y0)
-    system = sw.system(phi, n_plus, n_minus, x0)
-    for _ in range(DISTURBANCE_MAXITER):
-        sol = sw.solve_system(system, u, system.phi)
-        new = sw.disturbance(sol, sw.head_traction(sol))
-        change = np.abs(new - u).max()
-        u = new
-        if change <= DISTURBANCE_TOL * max(np.abs(u).max(), 1e-300):
-            return sw.lag_of(sol, u)
-    warnings.warn(
-        f"the disturbance velocity at t = 0 did not converge in {DISTURBANCE_MAXITER} "
-        f"iterations (last change {change:.3g}) at Nf = {sw.params.Nf}, "
-        f"Nh = {sw.params.Nh}; starting with u^d(0) = 0 (the paper's start)",
-        RuntimeWarning,
-        stacklevel=4,
-    )
-    return sw.lag_of(sol, np.zeros((sw.nf, 3)))
 
 
 class SimulationError(RuntimeError):
@@ -177,13 +147,16 @@ class Simulation:
         old_lag = checkpoint is not None and np.shape(checkpoint.get("disturbance", ()))[1:2] \
             == (params.Nf,)
         self._set_border_lag(BORDER_LAG and params.lag_interval > 0.0 and not old_lag)
-        noise_history = self._restore_noise(checkpoint)
+        if params.Lambda > 0.0:
+            self.swimmer.rng = noise_generator(params.noise_seed, checkpoint)
+        noise_history = restore_noise(checkpoint, params.Nf)
         #: whether the checkpoints carry the noise (Lambda > 0, or a noisy run's increments)
         self._noisy = params.Lambda > 0.0 or bool(noise_history)
         if checkpoint is not None:
-            history, sizes, controller, self.step_count, self._time = self._restore(checkpoint)
-            lag_points = self._restore_lag_points(checkpoint)
-            lag_next = self._restore_lag_next(checkpoint)
+            history, sizes, controller, self.step_count, self._time = restore_history(
+                checkpoint, params.scheme, self._state_size, self._lags_of, params.Nf)
+            lag_points = restore_lag_points(checkpoint, self._lags_of, params.Nf)
+            lag_next = restore_lag_next(checkpoint)
             self._work = np.array(checkpoint["work"], dtype=np.float64)
         else:
             y0 = self._start(initial)
@@ -293,87 +266,6 @@ class Simulation:
             or (not sw.border_lag and values.shape[1] == sw.border_lag_rows))
         return values[:, : sw.lag_rows] if fits else None
 
-    def _restore_lag_points(self, checkpoint: dict[str, Any]):
-        """The multirate lag's evaluations of a checkpoint (§8.7), or None if it has none
-        (a checkpoint without them: the newest level's u^d then counts as an evaluation
-        of age 0)."""
-        if "lag_ages" not in checkpoint or "lag_values" not in checkpoint:
-            return None
-        ages = np.asarray(checkpoint["lag_ages"], dtype=np.float64)
-        values = np.asarray(checkpoint["lag_values"], dtype=np.float64)
-        lags = self._lags_of(values, ages.size) if ages.ndim == 1 and ages.size else None
-        if lags is None:
-            raise ValueError(f"checkpoint lag_ages {ages.shape} / lag_values {values.shape} do "
-                             f"not fit Nf = {self.params.Nf}")
-        return list(zip(ages, lags, strict=True))
-
-    def _restore_lag_next(self, checkpoint: dict[str, Any]) -> float | None:
-        """The adaptive lag's next interval of a checkpoint (Eq. (8.5)), or None if it has
-        none (a checkpoint without it: the stepper's first interval)."""
-        if "lag_next" not in checkpoint:
-            return None
-        lag_next = np.asarray(checkpoint["lag_next"], dtype=np.float64)
-        if lag_next.shape != () or not (np.isfinite(lag_next) and lag_next >= 0.0):
-            raise ValueError(f"checkpoint lag_next {lag_next!r} must be one finite number >= 0")
-        return float(lag_next)
-
-    def _restore_noise(self, checkpoint: dict[str, Any] | None) -> list[np.ndarray]:
-        """Seed the swimmer's noise generator (Lambda > 0) and return the Wiener increments
-        of the last steps (Eq. (8.6) of sperm.steppers; empty without).
-
-        The generator is PCG64 on SeedSequence(noise_seed, spawn_key=(NOISE_STREAM,)), or,
-        from a checkpoint of the same noise_seed, the state it had there: a resumed noisy
-        run draws what the uninterrupted one draws. The increments come from the
-        checkpoint whenever it holds them (also into a noiseless continuation)."""
-        p = self.params
-        stored = checkpoint if checkpoint is not None and "noise_increments" in checkpoint \
-            else {}
-        if p.Lambda > 0.0:
-            rng = np.random.Generator(np.random.PCG64(
-                np.random.SeedSequence(p.noise_seed, spawn_key=(NOISE_STREAM,))))
-            if "noise_state" in stored and int(stored["noise_seed"]) == p.noise_seed:
-                rng.bit_generator.state = json.loads(stored["noise_state"])
-            self.swimmer.rng = rng
-        if not stored:
-            return []
-        increments = np.asarray(stored["noise_increments"], dtype=np.float64)
-        if increments.ndim != 2 or increments.shape[1] != 3 * p.Nf + 3:
-            raise ValueError(f"checkpoint noise_increments {increments.shape} do not fit Nf = "
-                             f"{p.Nf}")
-        return list(increments)
-
-    def _restore(self, checkpoint: dict[str, Any]):
-        """(history, step sizes, controller, step count, time) of a checkpoint()."""
-        p = self.params
-        for key in ("step", "time", "scheme", "state", "disturbance", "step_sizes",
-                    "controller", "work"):
-            if key not in checkpoint:
-                raise ValueError(f"checkpoint lacks {key!r}; it holds {sorted(checkpoint)}")
-        if str(checkpoint["scheme"]) != p.scheme:
-            raise ValueError(
-                f"checkpoint was written by scheme {checkpoint['scheme']!r}, params.scheme is "
-                f"{p.scheme!r}"
-            )
-        state = np.asarray(checkpoint["state"], dtype=np.float64)
-        lag = np.asarray(checkpoint["disturbance"], dtype=np.float64)
-        ny = self._state_size
-        lags = self._lags_of(lag, state.shape[0]) if state.ndim == 2 else None
-        if lags is None or state.shape[1] != ny:
-            raise ValueError(
-                f"checkpoint state {state.shape} / disturbance {lag.shape} do not fit Nf = {p.Nf}"
-            )
-        step = int(checkpoint["step"])
-        n_sizes = state.shape[0] - 1
-        sizes = np.asarray(checkpoint["step_sizes"], dtype=np.float64)
-        if sizes.shape != (n_sizes,):
-            raise ValueError(f"checkpoint step_sizes {sizes.shape} do not fit its {state.shape[0]} "
-                             f"levels")
-        controller = np.asarray(checkpoint["controller"], dtype=np.float64)
-        if controller.shape != (2,):
-            raise ValueError(f"checkpoint controller {controller.shape} must hold 2 values")
-        history = list(zip(state, lags, strict=True))
-        return history, list(sizes), [float(c) for c in controller], step, float(checkpoint["time"])
-
     @classmethod
     def from_checkpoint(cls, params: Params, checkpoint: dict[str, Any], **kw) -> Simulation:
         """A Simulation that continues exactly from ``checkpoint()`` of an earlier one."""
@@ -424,43 +316,12 @@ class Simulation:
         return out
 
     def checkpoint(self) -> dict[str, Any]:
-        """Everything that continues the run exactly: step, time, scheme, state and lag history.
-
-        ``state`` (k, 3 Nf + 3) holds the scheme's past states (oldest first;
-        phi, n_plus, n_minus, x0 each, the head angle is phi(0)), ``disturbance``
-        (k, Nf, 3) the lagged disturbance velocities u^d that go with them,
-        ``step_sizes`` (k - 1) the steps between them, ``controller`` the step
-        the adaptive controller tries next and its last error norm (docs/model.md
-        §8.6), ``lag_ages`` (m,) and ``lag_values`` (m, Nf, 3) the last
-        evaluations of u^d of the multirate lag (§8.7; newest first, ages back
-        from the last record), ``lag_next`` the interval the adaptive lag waits
-        for next (Eq. (8.5) of sperm.steppers), and ``work`` (W_a, W_d, P_a, P_d)
-        the accumulated works with the powers of the last step. A noisy run (§8.8)
-        adds ``noise_increments`` (k, 3 Nf + 3), the Wiener increments of the last
-        steps (Eq. (8.6) of sperm.steppers, oldest first), ``noise_seed`` and
-        ``noise_state``, the generator's bit_generator.state as JSON.
-        """
-        st = self.stepper
-        out = {
-            "step": np.int64(self.step_count),
-            "time": np.float64(self.time),
-            "scheme": self.params.scheme,
-            "state": np.stack([y for y, _ in st.history]),
-            "disturbance": np.stack([lag for _, lag in st.history]),
-            "step_sizes": np.array(st.step_sizes, dtype=np.float64),
-            "controller": np.array([st.next_step, st.last_error]),
-            "lag_ages": np.array([a for a, _ in st.lag_points], dtype=np.float64),
-            "lag_values": np.stack([v for _, v in st.lag_points]),
-            "lag_next": np.float64(st.lag_next),
-            "work": self._work.copy(),
-        }
-        if self._noisy:
-            out["noise_increments"] = np.array(st.noise_history, dtype=np.float64).reshape(
-                -1, 3 * self.params.Nf + 3)
-            out["noise_seed"] = np.int64(self.params.noise_seed)
-            if self.swimmer.rng is not None:
-                out["noise_state"] = json.dumps(self.swimmer.rng.bit_generator.state)
-        return out
+        """Everything that continues the run exactly (sperm.checkpointing.checkpoint_of):
+        step, time, scheme, state and lag history, controller, works and the noise."""
+        noise = (self.params.noise_seed, self.swimmer.rng, 3 * self.params.Nf + 3) \
+            if self._noisy else None
+        return checkpoint_of(self.stepper, step=self.step_count, time=self.time,
+                             scheme=self.params.scheme, work=self._work, noise=noise)
 
     # -- the run loop -----------------------------------------------------------------
     def _check(self, contact: bool | None = None) -> None:

@@ -8,8 +8,8 @@ import numpy as np
 from scipy.linalg import lapack
 
 from sperm import Params
+from sperm.initial import project_tip
 from sperm.linalg import band_lu, band_solve, inverse3
-from sperm.simulation import project_tip
 from sperm.swimmer import Swimmer
 from sperm.system import banded_system
 

@@ -15,8 +15,8 @@ from runfiles import head_run, pulsating_run, stokeslet_exact, tip_forces_run
 from flowviz.cli import main as flowviz_main
 from flowviz.fields import robust_limit
 from flowviz.grids import grid_points, plane_grid, snapshot_extent
+from flowviz.map_geometry import head_outline
 from flowviz.plot import (
-    head_outline,
     plot_decay,
     plot_flow,
     plot_instantaneous,
@@ -336,7 +336,7 @@ def test_snapshot_maps_are_refined_near_the_flagellum(stokeslet_run):
     grid REFINE times finer (band_points), carrying the flow there (flowviz.velocity at
     those points: the map draws the field, not an interpolation of the coarse grid)."""
     from flowviz import velocity
-    from flowviz.plot import BAND_CELLS, REFINE
+    from flowviz.map_geometry import BAND_CELLS, REFINE
 
     grid = plane_grid((-0.4, 1.4, -0.4, 0.4), (19, 9))
     h = 0.1

@@ -1,6 +1,6 @@
 """Building blocks for numba loops that make every target's own sources in cache.
 
-The near-field corrections of flowviz.stokes.near_field and flowviz.sources build, target
+The near-field corrections of flowviz.stokes.near_field and flowviz.near_rules build, target
 by target, a (6, n') block of sources (rows y_x, y_y, y_z, f_x, f_y, f_z, n' a
 multiple of PAD[precision]; finish_block pads it and moves it to the kernels'
 coordinates of kernel_frame) and sum over it at once (block_sum, block_gradient,
