@@ -226,8 +226,8 @@ def test_bad_groups_are_refused():
         Body(FREE, (0, 0, 0.1))
     with pytest.raises(ParameterError, match="body 1: Nf = 41 differs"):
         GroupParams((Body(FREE), Body(FREE.replace(Nf=41), (0, 1, 0))))
+    fixed = FREE.replace(tol=0.0)
     with pytest.raises(ParameterError, match=r"body 1: Lambda = 1e-06.*not built"):
-        fixed = FREE.replace(tol=0.0)
         GroupParams((Body(fixed), Body(fixed.replace(Lambda=1e-6), (0, 1, 0))))
 
 
