@@ -51,6 +51,18 @@ D_DEFAULT = 3.33e-3
 #: article draws (its Fig. 3) and a 6 um head on a 30 um flagellum (docs/model.md §15)
 HEAD_SEMI_AXES_DEFAULT = (0.1, 0.05, 0.05)
 HYDRODYNAMICS = ("nonlocal", "local")
+#: named readings of what an article leaves unstated: model fields that replace the
+#: defaults (:meth:`Params.preset`); the evidence for each in docs/validation.md and
+#: docs/notes/2026-12-24-calibration-li2023.md
+PRESETS: dict[str, dict[str, Any]] = {
+    # Li et al., Phys. Rev. Fluids 8, 113102 (2023): the duty ratio (unstated), nexin
+    # stiffness, zeta and head that bring the package's beats at Sp = 4 closest to the
+    # article's Figs. 6a-c (amplitude, frequency, speed), a least-squares fit in (eta, mu,
+    # zeta) with the head 0.3 x 0.15 L (standard errors 0.013, 11, 0.039): RMS errors
+    # 0.19 / 0.15 / 0.39 against the defaults' 0.40 / 0.25 / 0.75 (docs/validation.md)
+    "li2023": {"eta": 0.126, "mu": 87.0, "zeta": 0.644,
+               "head_semi_axes": (0.15, 0.075, 0.075)},
+}
 
 
 _FLOAT_FIELDS = ("Sp", "mu_a", "mu", "zeta", "eta", "fbar", "D", "epsilon", "dt", "tol",
@@ -329,6 +341,28 @@ class Params:
     def n0(self) -> float:
         """Bound fraction of the quiescent state, n0 = eta / (eta + (1 - eta) e^fbar)."""
         return self.eta / (self.eta + (1.0 - self.eta) * math.exp(self.fbar))
+
+    # -- presets ----------------------------------------------------------
+    @classmethod
+    def preset(cls, name: str, **fields: Any) -> Params:
+        """Params of the named reading ``name`` (a key of PRESETS), ``fields`` overriding it.
+
+        ``Params.preset("li2023", Sp=4, mu_a=6000)`` is Params(Sp=4, mu_a=6000) with
+        the model fields the published article's figures imply (PRESETS["li2023"]);
+        any field given explicitly wins over the preset's. Raises ParameterError for
+        an unknown name.
+
+        >>> p = Params.preset("li2023", Sp=4, mu_a=6000)
+        >>> p.eta, p.mu, p.zeta, p.head_semi_axes
+        (0.126, 87.0, 0.644, (0.15, 0.075, 0.075))
+        >>> Params.preset("li2023", Sp=4, mu_a=6000, eta=0.14).eta
+        0.14
+        """
+        if name not in PRESETS:
+            raise ParameterError(
+                f"preset = {name!r} is not a known preset; valid names: {sorted(PRESETS)}"
+            )
+        return cls.from_dict({**PRESETS[name], **fields})
 
     # -- conversion -------------------------------------------------------
     def replace(self, **changes: Any) -> Params:

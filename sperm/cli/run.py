@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from sperm.cli._args import parse_float, parse_origin
-from sperm.params import Params
+from sperm.params import PRESETS, Params
 
 #: (flag, Params field, help) of the options shared by ``run`` and ``sweep``
 PARAM_OPTIONS = (
@@ -104,6 +104,10 @@ def interruptible():
 
 def add_param_options(parser: argparse.ArgumentParser) -> None:
     """The options of the sperm.Params fields other than Sp and mu_a."""
+    parser.add_argument("--preset", default=None,
+                        help=f"a named reading of an article's unstated choices "
+                        f"({', '.join(sorted(PRESETS))}; Params.preset): its fields replace the "
+                        f"defaults, --config and the options override it")
     parser.add_argument("--config", help="TOML file with a [params] table (Params.from_toml)")
     parser.add_argument("--head-semi-axes", dest="head_semi_axes", metavar="A1,A2,A3",
                         help="semi-axes of the prolate head (units of L), a1 >= a2 = a3")
@@ -125,12 +129,27 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
 
 
 def params_fields(args: argparse.Namespace) -> dict[str, Any]:
-    """The Params fields given by ``--config`` and the options (options win)."""
+    """The Params fields given by ``--preset``, ``--config`` and the options (in
+    rising precedence: options win)."""
     from sperm.cli._args import parse_list
+    from sperm.params import ParameterError
 
     fields: dict[str, Any] = {}
+    preset = getattr(args, "preset", None)
+    if preset is not None:
+        if preset not in PRESETS:
+            raise ParameterError(f"--preset: {preset!r} is not a known preset; valid names: "
+                                 f"{sorted(PRESETS)}")
+        fields.update(PRESETS[preset])
     if args.config is not None:
-        fields.update(Params.from_toml(Path(args.config)).to_dict())
+        import tomllib
+
+        config = Path(args.config)
+        table = tomllib.loads(config.read_text())
+        table = table.get("params", table)
+        # validated whole, but only the fields the file names replace the preset's
+        stored = Params.from_toml(config).to_dict()
+        fields.update({name: stored[name] for name in table if name in stored})
     for flag, field, _ in PARAM_OPTIONS:
         value = getattr(args, field, None)
         if value is not None:
