@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from sperm.cli._args import parse_float, parse_origin
-from sperm.params import ParameterError, Params
+from sperm.params import PRESETS, ParameterError, Params
 
 #: (flag, Params field, help) of the options shared by ``run`` and ``sweep``
 PARAM_OPTIONS = (
@@ -108,6 +108,10 @@ def interruptible():
 
 def add_param_options(parser: argparse.ArgumentParser) -> None:
     """The options of the sperm.Params fields other than Sp and mu_a."""
+    parser.add_argument("--preset", default=None,
+                        help=f"a named reading of an article's unstated choices "
+                        f"({', '.join(sorted(PRESETS))}; Params.preset): its fields replace the "
+                        f"defaults, --config and the options override it")
     parser.add_argument("--config", help="TOML file with a [params] table (Params.from_toml), "
                         "or with [[body]] tables for several bodies (sperm.config)")
     parser.add_argument("--head-semi-axes", dest="head_semi_axes", metavar="A1,A2,A3",
@@ -172,13 +176,27 @@ def command_line(program: str, options: Sequence[tuple[str, Any]], params: Param
 
 
 def params_fields(args: argparse.Namespace) -> dict[str, Any]:
-    """The Params fields given by ``--config`` and the options (options win)."""
+    """The Params fields given by ``--preset``, ``--config`` and the options (in
+    rising precedence: options win)."""
     from sperm.cli._args import parse_list
     from sperm.config import is_group_config
 
     fields: dict[str, Any] = {}
+    preset = getattr(args, "preset", None)
+    if preset is not None:
+        if preset not in PRESETS:
+            raise ParameterError(f"--preset: {preset!r} is not a known preset; valid names: "
+                                 f"{sorted(PRESETS)}")
+        fields.update(PRESETS[preset])
     if args.config is not None and not is_group_config(args.config):
-        fields.update(Params.from_toml(Path(args.config)).to_dict())
+        import tomllib
+
+        config = Path(args.config)
+        table = tomllib.loads(config.read_text())
+        table = table.get("params", table)
+        # validated whole, but only the fields the file names replace the preset's
+        stored = Params.from_toml(config).to_dict()
+        fields.update({name: stored[name] for name in table if name in stored})
     for flag, field, _ in PARAM_OPTIONS:
         value = getattr(args, field, None)
         if value is not None:
