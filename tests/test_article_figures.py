@@ -3,7 +3,7 @@
 Li et al., Phys. Rev. Fluids 8, 113102 (2023): Figs. 2, 6a-c, 7 and 10, digitised in
 gallery/data/published_fig*.csv (gallery/data/digitise_article_maps.py, digitise_fig2.py),
 against the sweeps stored as gallery/data/map_defaults.nc (the model as written) and
-map_li2023.nc (``Params.preset("li2023")``), whose commands are in docs/validation-i29.md.
+map_li2023.nc (``Params.preset("li2023")``), whose commands are in docs/validation.md (section 9).
 Each test keeps the article's value as the bound; where the package falls short it is an
 xfail with the measured value. The tests read stored summaries (and, for Fig. 2, solve
 the linear problem at two sperm numbers); they run no simulation.

@@ -14,7 +14,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 #: a repository path: a top-level folder of the repository, then names and slashes
-PATH = re.compile(r"(?<![\w/.-])((?:gallery|docs|benchmarks|tests|sperm|flowviz|\.ci)/[\w./-]*\w)")
+PATH = re.compile(r"(?<![\w/.-])((?:gallery|docs|benchmarks|tests|sperm|flowviz|\.ci)/[\w./-]*\w)"
+                  r"(?![\w*{])")  # a glob (published_fig*.csv, fig{2,5}.csv) names no one file
 #: the gallery's stored data, named as DATA / "file"
 DATA = re.compile(r"""DATA\s*/\s*["']([\w.-]+)["']""")
 #: folders that commands write into (not in the repository)
