@@ -334,7 +334,8 @@ def fit_adler(delta, t, *, guess=None):
 
     delta : (n,) unwrapped phase difference (phase_difference), t : (n,) its times.
     guess : (eps, alpha) to start from; by default alpha = 0 and eps from the mean
-        log-rate of tan(delta / 2), the exact solution of the alpha = 0 equation.
+        log-rate of tan(delta / 2), the exact solution of the alpha = 0 equation, over the
+        samples with |delta| > 0.1 (a locked, noisy tail would flip its sign).
 
     The ODE's solution from delta0 = delta(t[0]) (a third fitted parameter) is fitted to
     the data, rather than its right-hand side to a differentiated delta: a derivative of
@@ -353,7 +354,7 @@ def fit_adler(delta, t, *, guess=None):
         raise ValueError("delta must be finite")
     if guess is None:
         half = np.tan(np.clip(delta, -3.1, 3.1) / 2.0)
-        ok = np.abs(half) > 1e-6
+        ok = np.abs(half) > 0.05  # |delta| > 0.1: noise about delta = 0 flips the sign
         if ok.sum() >= 2 and np.all(np.sign(half[ok]) == np.sign(half[ok][0])):
             eps0 = np.polyfit(t[ok], np.log(np.abs(half[ok])), 1)[0]
         else:

@@ -11,7 +11,7 @@ import sys
 from flowviz.cli.frame import run_program
 
 #: sub-command modules, in the order shown by ``sperm --help``
-COMMANDS = ["run", "resume", "sweep", "hysteresis", "stability", "analyze", "fit", "demo"]
+COMMANDS = ["run", "resume", "sweep", "hysteresis", "stability", "analyze", "sync", "fit", "demo"]
 
 
 def main(argv: list[str] | None = None) -> int:
