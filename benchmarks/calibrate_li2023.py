@@ -19,7 +19,7 @@ Parts (docs/notes/2026-12-24-calibration-li2023.md):
   Fig. 2 at Sp = 2, 4;
 - ``efficiency``: Fig. 7 against a sweep's efficiency under alternative definitions;
 - ``fig4a``: Fig. 4a's two trajectories at the defaults and the li2023 preset;
-- ``table``: the rows of docs/validation-i29.md from the stored maps.
+- ``table``: the rows of docs/validation.md (section 9) from the stored maps.
 
     nice python benchmarks/calibrate_li2023.py design --data gallery/data --work DIR
 
