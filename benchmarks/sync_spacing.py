@@ -4,12 +4,13 @@ An experiment (docs/notes/2026-12-24-several-bodies.md), not a speed benchmark: 
 2019 PRL's protocol (Chakrabarti & Saintillan, PRL 123, 208101; its Fig. 3(b)) at the
 package's reading of its parameters (Sp_2019 = 11 -> Sp = 5.9049, mu_a = 11000,
 zeta 0.3, D 0, epsilon 0.004, clamped), Nf = 41: one filament's limit cycle (30 tau0),
-the pair started near antiphase (the second the mirror image of the state 0.04 T
-earlier), the interactions on after 2 T, then --beats T coupled; delta(t) from the
+the pair started near antiphase (the second the mirror image of the state --offset T
+earlier; 0.04 by default), the interactions on after 2 T, then --beats T coupled; delta(t) from the
 Hilbert phases of phi(1/2, t), and the Adler fit (sperm.analysis.sync.fit_adler). Prints
 one line per spacing and, with --json FILE, writes them.
 
-    python benchmarks/sync_spacing.py --d 0.4,0.6,1,1.5,2,3,4 --beats 100 [--json out.json]
+    python benchmarks/sync_spacing.py --d 0.4,0.6,1,1.5,2,3,4 --beats 100 [--offset 0.25] \
+        [--json out.json]
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ def limit_cycle(p: sperm.Params):
     return alone, period
 
 
-def coupled(p: sperm.Params, alone, period: float, d: float, beats: float) -> dict:
+def coupled(p: sperm.Params, alone, period: float, d: float, beats: float,
+            offset: float = 0.04) -> dict:
     """The pair at spacing d: delta(t) after t_on and its Adler fit."""
     def state(time):
         return {k: alone[k].sel(time=time, method="nearest").values
@@ -45,7 +47,7 @@ def coupled(p: sperm.Params, alone, period: float, d: float, beats: float) -> di
     t_last = float(alone.time.values[-1])
     group = GroupParams((Body(p, (0, -d / 2, 0), initial=state(t_last)),
                          Body(p, (0, d / 2, 0), mirror=True,
-                              initial=state(t_last - 0.04 * period))),
+                              initial=state(t_last - offset * period))),
                         t_on=2 * period)
     start = time.perf_counter()
     ds = GroupSimulation(group, progress=False).run((beats + 2) * period)
@@ -70,6 +72,10 @@ def main() -> None:
     ap.add_argument("--d", default="0.4,0.6,1,1.5,2,3,4", help="spacings (units of L)")
     ap.add_argument("--beats", type=float, default=100.0, help="coupled beats per spacing")
     ap.add_argument("--nf", type=int, default=41)
+    ap.add_argument("--offset", type=float, default=0.04,
+                    help="the second body's start: the mirror image of the state this fraction "
+                    "of T earlier (0.04: delta(0) = -0.92 pi, the PRL's; 0.25: -pi/2, where "
+                    "eps and alpha separate best)")
     ap.add_argument("--json", default=None, help="write the rows to this file")
     args = ap.parse_args()
     p = sperm.Params(Sp=5.9049, mu_a=11000, base="clamped", zeta=0.3, D=0, epsilon=0.004,
@@ -77,7 +83,7 @@ def main() -> None:
     alone, period = limit_cycle(p)
     rows = []
     for d in (float(v) for v in args.d.split(",")):
-        row = coupled(p, alone, period, d, args.beats)
+        row = coupled(p, alone, period, d, args.beats, args.offset)
         rows.append(row)
         print(f"d = {d:5.2f} L: eps T = {row['eps_T']:+.4f} +- {row['eps_T_err']:.4f}, "
               f"alpha T = {row['alpha_T']:+.4f} +- {row['alpha_T_err']:.4f}, delta/pi "
