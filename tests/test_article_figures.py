@@ -112,6 +112,59 @@ def test_fig6_values_at_Sp4_within_REL_of_the_figure(name, quantity):
     assert not bad, f"(mu_a, package, figure) outside {REL:.0%}: {bad}"
 
 
+def speed_maxima(mu_a: np.ndarray, v: np.ndarray, prominence: float = 0.03) -> list[float]:
+    """The mu_a of the local maxima of v(mu_a) that stand at least ``prominence`` (a fraction
+    of max v) above the lowest point between them and the next maximum or the ends."""
+    ok = np.isfinite(v)
+    mu_a, v = mu_a[ok], v[ok]
+    peaks = [i for i in range(1, len(v) - 1) if v[i] >= v[i - 1] and v[i] > v[i + 1]]
+    tall = prominence * v.max()
+    out = []
+    for i in peaks:
+        left = v[: i + 1].min() if not out else v[np.searchsorted(mu_a, out[-1]) : i + 1].min()
+        right = v[i:].min()
+        if v[i] - max(left, right) >= tall:
+            out.append(float(mu_a[i]))
+    return out
+
+
+def test_the_digitised_fig6c_has_two_speed_maxima_at_Sp4():
+    """The reading itself (gallery/data/published_fig6c.csv): two maxima along mu_a at Sp = 4,
+    near 5600 and 8500, with a dip where the mode changes (about 7750)."""
+    fig = figure("6c")
+    line = fig[(fig.Sp == 4) & (fig.mu_a >= 4000) & (fig.mu_a <= 12000)]
+    found = speed_maxima(line.mu_a.to_numpy(float), line.v_h.to_numpy(float))
+    assert len(found) == 2
+    assert 5000 <= found[0] <= 6250
+    assert 8000 <= found[1] <= 9000
+
+
+def test_speed_maxima_counts_humps_not_wiggles():
+    """Two humps are two maxima, one hump with a wiggle below the prominence is one."""
+    mu = np.arange(10.0)
+    assert speed_maxima(mu, np.array([0, 1, 2, 3, 2, 1, 2, 3, 2, 1.0])) == [3.0, 7.0]
+    assert speed_maxima(mu, np.array([0, 1, 2, 3, 4, 5, 4, 3, 2, 1.0])) == [5.0]
+    assert len(speed_maxima(mu, np.array([0, 1, 2, 3, 2.99, 3.0, 2, 1, 0, 0.0]))) == 1
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param("defaults", marks=measured(
+        "defaults: one maximum, 0.0282 L/tau0 at mu_a = 7250-7500 (Sp = 4, mu_a 4000-12000 in "
+        "steps of 250), the speed continuous across the mode change at 10750")),
+    pytest.param("li2023", marks=measured(
+        "li2023: one maximum, 0.0170 L/tau0 at 6750-7000, the speed falling smoothly across "
+        "the mode change at 7500")),
+])
+def test_fig6c_two_speed_maxima_at_Sp4(name):
+    """Fig. 6c: at Sp = 4 the speed has two maxima along mu_a (near 5600 and 8750, with a dip
+    just below the transition). The lines gallery/data/line_Sp4_*.nc: Sp = 4, mu_a =
+    4000..12000 in steps of 250 (their command attributes)."""
+    with xr.open_dataset(DATA / f"line_Sp4_{name}.nc") as ds:
+        line = ds.sel(Sp=4.0).load()
+    found = speed_maxima(line.mu_a.values, line.speed.values)
+    assert len(found) == 2, found
+
+
 # -- Fig. 7 ----------------------------------------------------------------------------
 def column_max(ds: xr.Dataset, sp: float) -> float:
     return float(ds.efficiency.sel(Sp=sp).max(skipna=True))

@@ -84,7 +84,8 @@ def _words(text: str) -> list[str]:
     return text.replace("\\\\\n", " ").replace("\\\n", " ").split()
 
 
-@pytest.mark.parametrize("name", [*STORED, "loop_Sp2_6_8.nc", "map_defaults.nc", "map_li2023.nc"])
+@pytest.mark.parametrize("name", [*STORED, "loop_Sp2_6_8.nc", "map_defaults.nc", "map_li2023.nc",
+                                  "line_Sp4_defaults.nc", "line_Sp4_li2023.nc"])
 def test_every_stored_file_records_a_complete_command(name):
     """Every data file of gallery/data made by a command records that command with every
     parameter explicit, and its parameter attributes are the command's."""
