@@ -77,3 +77,10 @@ def parse_origin(text: str, name: str = "--from") -> tuple[str, float | None]:
     if not path:
         raise ParameterError(f"{name}: {text!r} names no file; give FILE or FILE:TIME")
     return path, parse_float(time, f"{name} TIME")
+
+
+def report(args, summary: dict, to_json, summary_text) -> int:
+    """Print a run file's ``summary``: one JSON object (``to_json``) with --json, else the
+    readable ``summary_text(args.run, summary)``; the command's exit status, 0."""
+    print(to_json(summary) if args.json else summary_text(args.run, summary))
+    return 0

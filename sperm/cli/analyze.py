@@ -11,6 +11,7 @@ import math
 
 from sperm.analysis.beat import TRACKED_POINTS
 from sperm.analysis.metrics import DEFAULT_TAU0, analyze
+from sperm.cli._args import report
 
 #: (key, label, format) of the readable summary
 _LINES = (
@@ -65,8 +66,7 @@ def summary_text(path: str, metrics: dict) -> str:
 
 def _run(args) -> int:
     metrics = analyze(args.run, tau0=args.tau0, transient=args.transient, track=args.track)
-    print(to_json(metrics) if args.json else summary_text(args.run, metrics))
-    return 0
+    return report(args, metrics, to_json, summary_text)
 
 
 def add_parser(subparsers) -> None:

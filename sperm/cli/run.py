@@ -61,8 +61,7 @@ PARAM_OPTIONS = (
     ("--seed", "seed", "seed of the initial perturbation, >= 0"),
     ("--noise-seed", "noise_seed", "seed of the motors' noise (--Lambda > 0), >= 0"),
     ("--perturbation", "perturbation", "amplitude of the initial perturbation, >= 0"),
-    ("--mu-a-rate", "mu_a_rate", "ramp of the activity: d mu_a/dt per tau0 from --mu-a-t0 on "
-     "(0: constant)"),
+    ("--mu-a-rate", "mu_a_rate", "ramp d mu_a/dt (per tau0) from --mu-a-t0 on; 0: constant"),
     ("--mu-a-end", "mu_a_end", "the activity at which the ramp stops, >= 0 (with --mu-a-rate)"),
     ("--mu-a-t0", "mu_a_t0", "time at which the ramp starts (tau0), >= 0; default 0, or the "
      "--from time"),

@@ -14,6 +14,7 @@ import json
 import math
 
 from sperm.analysis.pair import analyze_sync
+from sperm.cli._args import report
 
 
 def _jsonable(value):
@@ -68,23 +69,23 @@ def summary_text(path: str, s: dict) -> str:
     return "\n".join(lines)
 
 
+#: the command's description (``sperm sync --help``)
+DESCRIPTION = ("Phases by the Hilbert transform of phi(1/2, t), the phase difference of each "
+               "body against body 0, its locked state, time to lock and slips after t_on, and "
+               "the fit of the Adler equation (sperm.analysis.pair; the 2019 PRL's Eq. (7)).")
+
+
 def _run(args) -> int:
     from sperm.io import open_run
 
     with open_run(args.run) as ds:
         summary = analyze_sync(ds, from_time=args.from_time).summary()
-    print(to_json(summary) if args.json else summary_text(args.run, summary))
-    return 0
+    return report(args, summary, to_json, summary_text)
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "sync",
-        help="synchronisation of several bodies: phases, locking, Adler fit",
-        description="Phases by the Hilbert transform of phi(1/2, t), the phase difference "
-        "of each body against body 0, its locked state, time to lock and slips after t_on, "
-        "and the fit of the Adler equation (sperm.analysis.pair; the 2019 PRL's Eq. (7)).",
-    )
+    p = subparsers.add_parser("sync", description=DESCRIPTION, help="synchronisation of "
+                              "several bodies: phases, locking, Adler fit")
     p.add_argument("run", help="run file of several bodies (netCDF, format 3)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--from-time", dest="from_time", type=float, default=None, metavar="T",
