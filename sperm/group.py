@@ -434,12 +434,32 @@ class Group:
                         f"s = {b.s[inside].min():.3g}..{b.s[inside].max():.3g})")
             phi, _, _, x0 = b.unpack(yk)
             shapes.append((phi, x0, flagellum.shape(phi, x0) if phi.size else None))
+        boxes = [self._box(k, shapes[k]) for k in range(self.n)]
         for i in range(self.n):
             for j in range(i + 1, self.n):
+                limit = self.group.contact * (self.bodies[i].params.epsilon
+                                              + self.bodies[j].params.epsilon)
+                gap = np.max(np.maximum(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1]))
+                if gap > limit:  # nothing of one within the limit of the other: no contact
+                    continue
                 what = self._touch(i, j, shapes)
                 if what is not None:
                     return f"bodies {i} and {j} touch: {what}"
         return None
+
+    def _box(self, k: int, shape) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) corners of a box holding body k at its shape: its centreline and,
+        for a free body, the sphere of radius a1 about its head's centre (which holds the
+        spheroid and its mesh). Two bodies whose boxes are farther apart than the contact
+        limit cannot touch, so the pair's tests (:meth:`_touch`) are skipped."""
+        phi, x0, x = shape
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        body = self.bodies[k]
+        if body.free:
+            a1 = float(body.params.head_semi_axes[0])
+            c = body.head_center(phi, x0)
+            lo, hi = np.minimum(lo, c - a1), np.maximum(hi, c + a1)
+        return lo, hi
 
     def _touch(self, i: int, j: int, shapes) -> str | None:
         bi, bj = self.bodies[i], self.bodies[j]
