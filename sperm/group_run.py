@@ -12,7 +12,7 @@ import numpy as np
 
 from sperm.group import Group, GroupParams
 from sperm.initial import DISTURBANCE_MAXITER, DISTURBANCE_TOL, initial_disturbance
-from sperm.simulation import Simulation, _state_summary
+from sperm.simulation import Simulation, _state_summary, regularise, released
 
 __all__ = ["GroupSimulation", "simulate_group"]
 
@@ -105,31 +105,18 @@ class GroupSimulation(Simulation):
             lo, hi = min(lo, n_min), max(hi, n_max)
         return finite, (lo if finite else 0.0), (hi if finite else 0.0)
 
-    def _released(self) -> str | None:
-        """Simulation._released of every body: the first body whose motors have both let
-        go at a point (n_plus + n_minus <= 0), with that body named."""
+    def _released(self) -> tuple[str, str] | None:
+        """Simulation's check of every body (sperm.simulation.released): the first body
+        whose motors have both let go at a point, named, with its own advice."""
         g, y = self.swimmer, self.stepper.y
-        nf = self.params.Nf
         for k, body in enumerate(self.params.bodies):
-            start = g.state_slices[k].start
-            ntilde = y[start + nf : start + 2 * nf] + y[start + 2 * nf : start + 3 * nf]
-            i = int(np.argmin(ntilde))
-            if ntilde[i] <= 0.0 and body.params.mu_a_at(self.time) != 0.0:
-                self._released_body = k
-                return (f"body {k}: both motor populations let go at node {i} (n+ + n- = "
-                        f"{ntilde[i]:.2g} <= 0): the sliding friction mu_a zeta (n+ + n-) "
-                        f"of the moment balance vanishes there")
+            what = released(y[g.state_slices[k]], body.params, self.time, g.bodies[k].s)
+            if what is not None:
+                return f"body {k}: {what}", regularise(body.params.D)
         return None
 
     def _without_diffusion(self) -> bool:
         return any(body.params.D == 0.0 for body in self.params.bodies)
-
-    def _regularise(self) -> str:
-        D = self.params.bodies[getattr(self, "_released_body", 0)].params.D
-        return (f"Motor diffusion D > 0 regularises it (docs/model.md §8.5; now D = {D:g})."
-                if D == 0.0 else
-                f"A larger D (now {D:g}) or a finer grid smooths the motor fronts "
-                f"(docs/model.md §8.5).")
 
     def _contact(self) -> str | None:
         y = self.stepper.y

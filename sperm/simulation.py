@@ -66,6 +66,36 @@ def _state_summary(y, lag, lo, hi):
     return True, n.min(), n.max()
 
 
+def released(y: np.ndarray, params, t: float, s: np.ndarray) -> str | None:
+    """What is wrong if both motor populations have let go at a point of the state y of
+    one body (ntilde = n_plus + n_minus <= 0), else None.
+
+    The moment balance's sliding friction mu_a zeta ntilde (paper Eqs. (14)-(15),
+    docs/model.md §8.5) then vanishes there: the sliding rate is unbounded, a singular
+    event of the equations that a smaller step only approaches (the exact kinetics,
+    Eq. (16), keep n_pm > 0). Only for an active filament (mu_a > 0 at time t).
+    """
+    nf = params.Nf
+    ntilde = y[nf : 2 * nf] + y[2 * nf : 3 * nf]
+    i = int(np.argmin(ntilde))
+    if ntilde[i] > 0.0 or params.mu_a_at(t) == 0.0:
+        return None
+    return (f"both motor populations let go at s = {s[i]:.3g} (n+ + n- = "
+            f"{ntilde[i]:.2g} <= 0): the sliding friction mu_a zeta (n+ + n-) of the "
+            f"moment balance vanishes there and the sliding rate is unbounded")
+
+
+def regularise(D: float) -> str:
+    """The advice for a singular event of the motor kinetics (:func:`released`) at the
+    motor diffusion D."""
+    if D == 0.0:
+        return ("With D = 0 this is a singularity of the model that no time step "
+                "resolves (docs/model.md §8.5); motor diffusion D > 0 regularises it "
+                f"(the default D = {D_DEFAULT:g}).")
+    return (f"A larger D (now {D:g}) or a finer grid smooths the motor "
+            f"fronts (docs/model.md §8.5).")
+
+
 class SimulationError(RuntimeError):
     """The run stopped: non-finite or unphysical state (blow-up)."""
 
@@ -334,8 +364,8 @@ class Simulation:
         finite, n_min, n_max = self._summary()
         if not finite:
             bad = "the state is not finite"
-        elif (bad := self._released()) is not None:
-            advice = self._regularise()
+        elif (found := self._released()) is not None:
+            bad, advice = found
         elif n_min < -BOUND or n_max > 1.0 + BOUND:
             bad = f"bound motor fractions left [{-BOUND}, {1 + BOUND}] (min {n_min:.3g}, " \
                   f"max {n_max:.3g})"
@@ -361,33 +391,11 @@ class Simulation:
         return (f"the flagellum entered the head ({inside.size} nodes, s = {s.min():.3g}.."
                 f"{s.max():.3g}); the model has no contact forces")
 
-    def _released(self) -> str | None:
-        """What is wrong if both motor populations have let go at a point of the newest
-        state (ntilde = n_plus + n_minus <= 0), else None.
-
-        The moment balance's sliding friction mu_a zeta ntilde (paper Eqs. (14)-(15),
-        docs/model.md §8.5) then vanishes there: the sliding rate is unbounded, a
-        singular event of the equations that a smaller step only approaches (the exact
-        kinetics, Eq. (16), keep n_pm > 0). Only for an active filament (mu_a > 0).
-        """
-        nf = self.params.Nf
-        y = self.stepper.y
-        ntilde = y[nf : 2 * nf] + y[2 * nf : 3 * nf]
-        i = int(np.argmin(ntilde))
-        if ntilde[i] > 0.0 or self.params.mu_a_at(self.time) == 0.0:
-            return None
-        return (f"both motor populations let go at s = {self.swimmer.s[i]:.3g} (n+ + n- = "
-                f"{ntilde[i]:.2g} <= 0): the sliding friction mu_a zeta (n+ + n-) of the "
-                f"moment balance vanishes there and the sliding rate is unbounded")
-
-    def _regularise(self) -> str:
-        """The advice for a singular event of the motor kinetics (:meth:`_released`)."""
-        if self.params.D == 0.0:
-            return ("With D = 0 this is a singularity of the model that no time step "
-                    "resolves (docs/model.md §8.5); motor diffusion D > 0 regularises it "
-                    f"(the default D = {D_DEFAULT:g}).")
-        return (f"A larger D (now {self.params.D:g}) or a finer grid smooths the motor "
-                f"fronts (docs/model.md §8.5).")
+    def _released(self) -> tuple[str, str] | None:
+        """(what is wrong, the advice) if both motor populations have let go at a point of
+        the newest state (:func:`released`), else None."""
+        what = released(self.stepper.y, self.params, self.time, self.swimmer.s)
+        return None if what is None else (what, regularise(self.params.D))
 
     def _blowup_message(self, what: str, advice: str | None = None) -> str:
         saved = self._last_saved

@@ -84,3 +84,15 @@ def report(args, summary: dict, to_json, summary_text) -> int:
     readable ``summary_text(args.run, summary)``; the command's exit status, 0."""
     print(to_json(summary) if args.json else summary_text(args.run, summary))
     return 0
+
+
+def jsonable(value):
+    """``value`` for json.dumps: non-finite floats as None (JSON null), through dicts and
+    lists."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [jsonable(v) for v in value]
+    return value

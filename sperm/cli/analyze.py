@@ -11,7 +11,7 @@ import math
 
 from sperm.analysis.beat import TRACKED_POINTS
 from sperm.analysis.metrics import DEFAULT_TAU0, analyze
-from sperm.cli._args import report
+from sperm.cli._args import jsonable, report
 
 #: (key, label, format) of the readable summary
 _LINES = (
@@ -34,15 +34,9 @@ _LINES = (
 )
 
 
-def _jsonable(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def to_json(metrics: dict) -> str:
     """The metrics as one JSON object: NaN -> null, the mode as an integer."""
-    out = {k: _jsonable(v) for k, v in metrics.items()}
+    out = jsonable(metrics)
     if out.get("mode") is not None:
         out["mode"] = int(out["mode"])
     return json.dumps(out, indent=2)

@@ -14,22 +14,12 @@ import json
 import math
 
 from sperm.analysis.pair import analyze_sync
-from sperm.cli._args import report
-
-
-def _jsonable(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_jsonable(v) for v in value]
-    return value
+from sperm.cli._args import jsonable, report
 
 
 def to_json(summary: dict) -> str:
     """The summary (SyncAnalysis.summary) as one JSON object, NaN -> null."""
-    return json.dumps(_jsonable(summary), indent=2)
+    return json.dumps(jsonable(summary), indent=2)
 
 
 def _num(value, fmt: str) -> str:
