@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 
-from sperm.analysis.pair import analyze_sync
 from sperm.cli._args import jsonable, report
 
 
@@ -66,6 +65,7 @@ DESCRIPTION = ("Phases by the Hilbert transform of phi(1/2, t), the phase differ
 
 
 def _run(args) -> int:
+    from sperm.analysis.pair import analyze_sync  # scipy.signal: only when it runs
     from sperm.io import open_run
 
     with open_run(args.run) as ds:
